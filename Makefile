@@ -1,0 +1,37 @@
+# The two commands a newcomer runs: `make run` and `make test`. Each bootstraps .venv itself.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+RUN_STAMP  := $(VENV)/.installed-run
+TEST_STAMP := $(VENV)/.installed-dev
+
+.PHONY: run test bench lint clean-venv
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+# Reinstall whenever pyproject.toml changes (the stamp is older than it).
+$(RUN_STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet -e .
+	touch $@
+
+$(TEST_STAMP): pyproject.toml $(RUN_STAMP) | $(PY)
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+run: $(RUN_STAMP)
+	$(PY) -m slam.run $(ARGS)
+
+test: $(TEST_STAMP)
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+bench: $(RUN_STAMP)
+	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+lint: $(TEST_STAMP)
+	$(PY) -m ruff check sim navigation slam tests benchmarks
+	$(PY) -m ruff format --check sim navigation slam tests benchmarks
+
+clean-venv:
+	rm -rf $(VENV)
