@@ -15,8 +15,8 @@ time, so the robot never changes its driving direction. If the goal starts behin
 pi), beta' = wrap(-theta - alpha') and v = -k_rho * rho (eq. 3.54-3.55).
 
 The controller steers the wheel-axle centre (an exact unicycle) to the axle's goal pose; the
-reported reference point of the P3-DX lies ``control_offset_m`` behind it, so steering the
-reference point directly would add a lateral velocity the law does not model. Near the goal,
+reported reference point of the P3-DX lies ``control_offset_m`` (0.0445 m) behind it, so
+steering the reference point directly would add a lateral velocity the law does not model. Near the goal,
 when only heading is left, the robot turns in place about the axle, which leaves the axle
 where it is and brings the reference point exactly to its goal.
 """
@@ -103,7 +103,6 @@ class PostureConfig(BaseModel):
     tol_theta_deg: float = Field(1.0, gt=0, description="... and the heading error is below this")
     allow_reverse: bool = Field(True, description="drive backwards to goals behind the robot")
     k_turn: float = Field(3.0, gt=0, description="gain of the final turn in place [1/s]")
-    control_offset_m: float = Field(0.0445, description="axle centre ahead of the pose point")
 
 
 @dataclass(frozen=True)
@@ -123,8 +122,11 @@ class PostureOutput:
 class PostureController:
     """Drives a pose to a goal posture; call ``set_goal`` then once per control period."""
 
-    def __init__(self, cfg: PostureConfig):
+    def __init__(self, cfg: PostureConfig, control_offset_m: float = 0.0):
+        """``control_offset_m``: how far ahead of the pose point the axle centre lies (the
+        robot's ``axle_offset_m``); 0 steers the pose point itself."""
         self.cfg = cfg
+        self._offset = control_offset_m
         self._goal: np.ndarray | None = None
         self._direction = 1
         self._reached = False
@@ -141,7 +143,7 @@ class PostureController:
         self._reached = False
 
     def _axle(self, pose: np.ndarray) -> tuple[float, float]:
-        d = self.cfg.control_offset_m
+        d = self._offset
         return pose[0] + d * math.cos(pose[2]), pose[1] + d * math.sin(pose[2])
 
     def __call__(self, pose: np.ndarray) -> PostureOutput:

@@ -1,9 +1,9 @@
 """``python -m sim``: check and render scene files.
 
-    python -m sim check SCENE            validate a scene (name or path); exit 2 on a bad one
-    python -m sim render SCENE OUT.png   top view of the scene
-    python -m sim raster SCENE OUT.png   ground-truth occupancy at sonar height (white = occupied)
-    python -m sim list                   the built-in scenes
+python -m sim check SCENE            validate a scene (name or path); exit 2 on a bad one
+python -m sim render SCENE OUT.png   top view of the scene
+python -m sim raster SCENE OUT.png   ground-truth occupancy at sonar height (white = occupied)
+python -m sim list                   the built-in scenes
 """
 
 from __future__ import annotations

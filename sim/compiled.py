@@ -50,8 +50,10 @@ def _exposed_segments(polys: list[np.ndarray], owners: list[int]) -> Segments:
             q0, q1 = p0 + _EPS_OFFSET * normal, p1 + _EPS_OFFSET * normal
             lo, hi = np.minimum(q0, q1), np.maximum(q0, q1)
             near = np.nonzero(
-                (boxes[:, 0] <= hi[0]) & (boxes[:, 1] >= lo[0])
-                & (boxes[:, 2] <= hi[1]) & (boxes[:, 3] >= lo[1])
+                (boxes[:, 0] <= hi[0])
+                & (boxes[:, 1] >= lo[0])
+                & (boxes[:, 2] <= hi[1])
+                & (boxes[:, 3] >= lo[1])
             )[0]
             keep = [(0.0, 1.0)]
             for j in near:
@@ -86,7 +88,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 
 @dataclass(frozen=True)
 class SegmentGrid:
-    """Uniform-grid broad phase: for each cell, the segments within ``radius`` of any point in it."""
+    """Uniform-grid broad phase: per cell, the segments within ``radius`` of any point in it."""
 
     origin: np.ndarray
     cell: float
@@ -113,7 +115,7 @@ class SegmentGrid:
         return cls(np.array([xmin, ymin]), cell, (nx, ny), tuple(cells), len(seg))
 
     def cell_index(self, x: float, y: float) -> int | None:
-        """Index of the cell holding (x, y), or None outside the grid (then every segment counts)."""
+        """Index of the cell holding (x, y); None outside the grid (then every segment counts)."""
         ix = int((x - self.origin[0]) // self.cell)
         iy = int((y - self.origin[1]) // self.cell)
         if 0 <= ix < self.shape[0] and 0 <= iy < self.shape[1]:

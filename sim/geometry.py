@@ -116,9 +116,10 @@ def _segments_cross(p1, p2, q1, q2) -> bool:
         return 0 if abs(v) < 1e-14 else (1 if v > 0 else -1)
 
     def on_seg(a, b, c):
-        return min(a[0], b[0]) - 1e-14 <= c[0] <= max(a[0], b[0]) + 1e-14 and min(
-            a[1], b[1]
-        ) - 1e-14 <= c[1] <= max(a[1], b[1]) + 1e-14
+        return (
+            min(a[0], b[0]) - 1e-14 <= c[0] <= max(a[0], b[0]) + 1e-14
+            and min(a[1], b[1]) - 1e-14 <= c[1] <= max(a[1], b[1]) + 1e-14
+        )
 
     o1, o2, o3, o4 = orient(p1, p2, q1), orient(p1, p2, q2), orient(q1, q2, p1), orient(q1, q2, p2)
     if o1 != o2 and o3 != o4:
@@ -150,7 +151,7 @@ def polygon_edges(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd test of points (N, 2) against any simple polygon; boundary points are unspecified."""
+    """Even-odd test of points (N, 2) against a simple polygon (boundary points: either)."""
     pts = np.atleast_2d(np.asarray(pts, dtype=float))
     a, b = polygon_edges(poly)
     px, py = pts[:, None, 0], pts[:, None, 1]

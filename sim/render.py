@@ -99,8 +99,8 @@ class _Canvas:
         self.xmin, self.xmax, self.ymin, self.ymax = bounds
         self.s = px_per_m
         self.m = margin_px
-        w = int(math.ceil((self.xmax - self.xmin) * px_per_m)) + 2 * margin_px
-        h = int(math.ceil((self.ymax - self.ymin) * px_per_m)) + 2 * margin_px
+        w = math.ceil((self.xmax - self.xmin) * px_per_m) + 2 * margin_px
+        h = math.ceil((self.ymax - self.ymin) * px_per_m) + 2 * margin_px
         self.img = np.full((h, w, 3), _BG, dtype=np.uint8)
 
     def px(self, pts) -> np.ndarray:
@@ -122,7 +122,13 @@ def _draw_pose(cv: _Canvas, pose, color, label: str, radius_m: float = 0.2) -> N
     cv2.line(cv.img, c, tip, color, 2, cv2.LINE_AA)
     if label:
         cv2.putText(
-            cv.img, label, (c[0] + r + 3, c[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, 1,
+            cv.img,
+            label,
+            (c[0] + r + 3, c[1] + 4),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            color,
+            1,
             cv2.LINE_AA,
         )
 
@@ -166,7 +172,12 @@ def render_scene(
         cv2.putText(cv.img, name, cv.pt(end), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _F0, 1, cv2.LINE_AA)
     if path is not None and len(path) > 1:
         cv2.polylines(
-            cv.img, [cv.px(path[:, :2]).reshape(-1, 1, 2)], False, _START, 1, cv2.LINE_AA,
+            cv.img,
+            [cv.px(path[:, :2]).reshape(-1, 1, 2)],
+            False,
+            _START,
+            1,
+            cv2.LINE_AA,
             shift=_SHIFT,
         )
     if robot is not None and robot_pose is not None:

@@ -35,7 +35,7 @@ P3DX_SONAR_POSES = (
 )
 
 # Encoder of the real robot (handout, section 2.1.1): 500 ticks per motor turn, 38.3:1 gear.
-P3DX_ENCODER_TICKS_PER_WHEEL_REV = int(round(500 * 38.3))  # 19150 counts per wheel turn
+P3DX_ENCODER_TICKS_PER_WHEEL_REV = round(500 * 38.3)  # 19150 counts per wheel turn
 
 
 class _Strict(BaseModel):

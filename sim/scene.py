@@ -8,6 +8,7 @@ unknown keys and non-finite numbers, so a typo is an error that names the file a
 
 from __future__ import annotations
 
+import itertools
 import math
 from importlib import resources
 from pathlib import Path
@@ -53,10 +54,10 @@ def _check_polygon(v: list[Point]) -> list[Point]:
     if len(v) < 3:
         raise ValueError(f"a polygon needs at least 3 vertices, got {len(v)}")
     poly = np.asarray(v, dtype=float)
-    if abs(geo.signed_area(poly)) < 1e-9:
-        raise ValueError("polygon has zero area")
     if not geo.is_simple(poly):
         raise ValueError("polygon is self-intersecting")
+    if abs(geo.signed_area(poly)) < 1e-9:
+        raise ValueError("polygon has zero area")
     return v
 
 
@@ -150,7 +151,7 @@ class Wall(_Strict):
         pts = np.asarray(self.polyline, dtype=float)
         # Extend each piece by half the thickness so that the corners of a polyline close.
         out = []
-        for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
+        for p0, p1 in itertools.pairwise(pts):
             d = (p1 - p0) / np.linalg.norm(p1 - p0) * (0.5 * self.thickness)
             out.append(geo.oriented_rect_polygon(p0 - d, p1 + d, self.thickness))
         return out
@@ -252,6 +253,14 @@ class Room(_Strict):
     rect: Rect
 
 
+class Mission(_Strict):
+    """A named, ordered list of the scene's goals."""
+
+    name: str
+    description: str = ""
+    goals: list[str] = Field(min_length=1)
+
+
 class Scene(_Strict):
     """A whole scene file."""
 
@@ -262,6 +271,7 @@ class Scene(_Strict):
     f0_world: FrameF0
     start_world: Pose
     goals_f0: list[Goal] = []
+    missions: list[Mission] = []
     rooms: list[Room] = []
     walls: list[Wall] = []
     doorways: list[Doorway] = []
@@ -277,6 +287,13 @@ class Scene(_Strict):
                 if item.name in seen:
                     raise ValueError(f"duplicate name '{item.name}'")
                 seen.add(item.name)
+        goal_names = {g.name for g in self.goals_f0}
+        for i, m in enumerate(self.missions):
+            for j, g in enumerate(m.goals):
+                if g not in goal_names:
+                    raise ValueError(
+                        f"missions[{i}].goals[{j}]: '{g}' is not one of the goals_f0 names"
+                    )
         return self
 
     def bodies(self):
@@ -292,6 +309,18 @@ class Scene(_Strict):
         for o in self.obstacles:
             yield o.name, o.polygons(n), o.sonar_visible, o.blocks_robot
 
+    def mission(self, name: str | None) -> Mission:
+        """The named mission, or the first one when ``name`` is None."""
+        if not self.missions:
+            raise KeyError(f"scene '{self.name}' defines no mission")
+        if name is None:
+            return self.missions[0]
+        for m in self.missions:
+            if m.name == name:
+                return m
+        names = ", ".join(m.name for m in self.missions)
+        raise KeyError(f"scene '{self.name}' has no mission '{name}' (missions: {names})")
+
     def goal(self, name: str) -> Goal:
         for g in self.goals_f0:
             if g.name == name:
@@ -305,12 +334,15 @@ class Scene(_Strict):
 # --------------------------------------------------------------------------------------------
 
 
+_SHAPE_TAGS = ("rect", "circle", "polygon", "squares")
+
+
 def _loc_str(loc: tuple) -> str:
     out = ""
-    for part in loc:
+    for i, part in enumerate(loc):
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("rect", "circle", "polygon", "squares") and out.startswith("obstacles"):
+        elif i == 2 and loc[0] == "obstacles" and part in _SHAPE_TAGS:
             # pydantic puts the discriminator tag in the location; it is not a key of the file.
             continue
         else:

@@ -149,7 +149,9 @@ class Simulator:
             ds_l += k * math.sqrt(abs(ds_l)) * z[0]
             ds_r += k * math.sqrt(abs(ds_r)) * z[1]
         return integrate_arc(
-            self.pose, 0.5 * (ds_l + ds_r), (ds_r - ds_l) / self._track_true,
+            self.pose,
+            0.5 * (ds_l + ds_r),
+            (ds_r - ds_l) / self._track_true,
             self.robot.axle_offset_m,
         )
 
@@ -164,8 +166,10 @@ class Simulator:
             return []
         inv = geo.inverse(pose)
         hit = geo.segments_hit_box(
-            geo.transform_points(inv, a), geo.transform_points(inv, b),
-            (-self._hx, self._hx), self._hy,
+            geo.transform_points(inv, a),
+            geo.transform_points(inv, b),
+            (-self._hx, self._hx),
+            self._hy,
         )
         if not hit.any():
             return []

@@ -23,6 +23,10 @@ goals_f0:   # suggested goals, checked for clearance (advrob_scene.toml); ghost_
   - {name: west_office_via_left_door, x: 10.75, y: -1.6, yaw_deg: -90.0}   # world [-10.0, 1.8, 90.0]
   - {name: before_right_door, x: 4.28, y: 1.2, yaw_deg: -90.0}   # world [-3.53, -1.0, 90.0]
   - {name: east_office_via_right_door, x: 3.75, y: -1.8, yaw_deg: -90.0}   # world [-3.0, 2.0, 90.0]
+missions:
+  - name: open_floor
+    description: goals in the main room that the posture controller reaches without obstacle avoidance
+    goals: [room_centre, beside_conference_table, ghost_default, south_east_area]
 rooms:
   - {name: main_room, rect: [-11.451, 0.753, -7.666, 0.197]}
   - {name: west_office, rect: [-11.451, -6.13, 0.347, 4.244]}

@@ -17,8 +17,14 @@ goals_f0:
   - {name: past_box, x: 2.0, y: 1.0, yaw_deg: -90.0}        # world (5.0, 2.0, 0 deg): needs avoiding the box
   - {name: south_west, x: 1.0, y: 5.0, yaw_deg: 0.0}        # world (1.0, 1.0, 90 deg)
   - {name: north_east, x: 3.2, y: 1.0, yaw_deg: 90.0}       # world (5.0, 3.2, 180 deg)
+  - {name: south_middle, x: 0.9, y: 3.0, yaw_deg: -90.0}    # world (3.0, 0.9, 0 deg): south of the box
+  - {name: east_up, x: 3.0, y: 1.0, yaw_deg: 0.0}           # world (5.0, 3.0, 90 deg)
   - {name: before_door, x: 3.0, y: 1.615, yaw_deg: 0.0}     # world (4.385, 3.0, 90 deg)
   - {name: outside_north, x: 5.2, y: 1.615, yaw_deg: 0.0}   # world (4.385, 5.2, 90 deg): through the doorway
+missions:
+  - name: corners
+    description: goals that need no obstacle avoidance
+    goals: [south_middle, east_up]
 rooms:
   - {name: room, rect: [0.0, 6.0, 0.0, 4.0]}
 walls:

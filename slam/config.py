@@ -1,0 +1,101 @@
+"""Run configuration: one pydantic model per concern, YAML in and out, defaults in one place.
+
+A run folder's ``config.yaml`` is the effective configuration; loading it alone reproduces the
+run. Unknown keys and non-finite numbers are refused at every level, with one line naming the
+file and the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from navigation.posture import PostureConfig, PostureGains
+from sim.robot import RobotSpec
+from sim.scene import SceneError, format_validation_error, read_yaml
+from sim.simulator import DriveConfig, SimConfig
+from sim.sonar import SonarConfig
+
+
+class ConfigError(SceneError):
+    """A run configuration that cannot be used (one line naming the file and the field)."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class LogConfig(_Strict):
+    """What the run records."""
+
+    rrd: bool = Field(True, description="write run.rrd (Rerun recording)")
+    path_every_steps: int = Field(10, ge=1, description="re-log the path line every N steps")
+
+
+def _default_sim() -> SimConfig:
+    # The default run: CoppeliaSim's sonar geometry plus 5 mm of range noise, and a drive with
+    # one step of latency, mild wheel slip and small systematic errors (so odometry drifts).
+    return SimConfig(
+        dt_s=0.05,
+        drive=DriveConfig(
+            latency_steps=1,
+            slip_sigma_m_per_sqrt_m=0.005,
+            wheel_radius_error_left=0.001,
+            wheel_radius_error_right=-0.001,
+            track_error=0.005,
+        ),
+        sonar=SonarConfig(profile="coppeliasim", sigma_range_m=0.005),
+    )
+
+
+def _default_controller() -> PostureConfig:
+    return PostureConfig(
+        gains=PostureGains(k_rho=3.0, k_alpha=8.0, k_beta=-1.5),
+        v_max_m_s=0.5,
+        omega_max_rad_s=1.5,
+        tol_rho_m=0.02,
+        tol_theta_deg=2.0,
+    )
+
+
+class RunConfig(_Strict):
+    """Everything ``python -m slam.run`` needs."""
+
+    scene: str = Field("advrob", description="built-in scene name or path to a scene YAML")
+    seed: int = Field(0, ge=0, description="root seed of every random draw of the run")
+    duration_s: float = Field(600.0, gt=0, description="longest simulated time [s]")
+    mission: str | None = Field(None, description="mission of the scene (default: its first)")
+    goal_timeout_s: float = Field(120.0, gt=0, description="give up a goal after this long [s]")
+    robot: RobotSpec = RobotSpec()
+    sim: SimConfig = Field(default_factory=_default_sim)
+    controller: PostureConfig = Field(default_factory=_default_controller)
+    log: LogConfig = LogConfig()
+
+
+def parse_config(data: dict[str, Any], source: str) -> RunConfig:
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(source, e)) from None
+
+
+def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """Defaults, then the YAML file (if any), then ``overrides`` (e.g. from the command line)."""
+    data: dict[str, Any] = {}
+    source = "<defaults>"
+    if path is not None:
+        try:
+            data = read_yaml(Path(path), "config file")
+        except SceneError as e:
+            raise ConfigError(str(e)) from None
+        source = str(path)
+    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    return parse_config(data, source)
+
+
+def dump_config(cfg: RunConfig) -> str:
+    """The effective configuration as YAML (every field, defaults included)."""
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False, allow_unicode=True)

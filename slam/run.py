@@ -1,0 +1,153 @@
+"""``python -m slam.run``: simulate a mission and write a run folder.
+
+The folder (``runs/<timestamp>/`` by default) holds the effective ``config.yaml`` (it alone
+reproduces the run), ``run.rrd`` (open it with ``rerun run.rrd``), ``truth.tum`` (the true
+trajectory in F0, TUM format) and ``metrics.json``. Bad input (scene, config, arguments) ends
+with one line on stderr and exit code 2; nothing that already exists is overwritten unless
+``--force`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import sys
+from pathlib import Path
+
+from sim.scene import SceneError
+from slam.config import ConfigError, load_config
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line (exit 2) instead of usage + error."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m slam.run",
+        description="Simulate the P3-DX on a scene and write a run folder "
+        "(config.yaml, run.rrd, truth.tum, metrics.json).",
+    )
+    p.add_argument(
+        "--scene",
+        help="built-in scene name (advrob, small_room) or a scene YAML path (default: advrob)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="run configuration YAML; command-line options "
+        "override it (a run folder's config.yaml reproduces that run)",
+    )
+    p.add_argument("--seed", type=int, help="root random seed (default 0)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="longest simulated time in seconds (default 600)",
+    )
+    p.add_argument("--mission", help="mission name from the scene file (default: its first)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="run folder to create (default: runs/<timestamp>)"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into --out even if it exists (files of the same name are replaced)",
+    )
+    p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _out_dir(args) -> Path:
+    if args.out is not None:
+        return args.out
+    stamp = dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    out = Path("runs") / stamp
+    n = 1
+    while out.exists():
+        n += 1
+        out = Path("runs") / f"{stamp}_{n}"
+    return out
+
+
+def _make_out_dir(out: Path, force: bool) -> None:
+    if out.exists():
+        if not out.is_dir():
+            raise SceneError(f"--out {out}: exists and is not a folder")
+        if not force:
+            raise SceneError(f"--out {out}: folder exists; pass --force to write into it")
+    try:
+        out.mkdir(parents=True, exist_ok=force)
+    except OSError as e:
+        raise SceneError(f"--out {out}: cannot create the folder: {e.strerror}") from None
+    if not os.access(out, os.W_OK):
+        raise SceneError(f"--out {out}: folder is not writable")
+
+
+def _link_latest(out: Path) -> None:
+    """runs/latest -> the newest default run folder (best effort)."""
+    latest = out.parent / "latest"
+    try:
+        if latest.is_symlink() or not latest.exists():
+            latest.unlink(missing_ok=True)
+            latest.symlink_to(out.name, target_is_directory=True)
+    except OSError:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    overrides = {
+        "scene": args.scene,
+        "seed": args.seed,
+        "duration_s": args.duration,
+        "mission": args.mission,
+    }
+    try:
+        cfg = load_config(args.config, overrides)
+        if args.no_rrd:
+            cfg = cfg.model_copy(update={"log": cfg.log.model_copy(update={"rrd": False})})
+        from slam import pipeline  # heavy imports only once the input is known to be good
+
+        prepared = pipeline.prepare(cfg)  # refuse a bad scene or mission before writing
+        out = _out_dir(args)
+        _make_out_dir(out, args.force)
+    except (SceneError, ConfigError) as e:
+        return _fail(str(e))
+
+    from slam.logger import NullLogger, RerunLogger
+
+    logger = RerunLogger(out / "run.rrd", cfg.log.path_every_steps) if cfg.log.rrd else NullLogger()
+    try:
+        result = pipeline.run(cfg, logger, progress=not args.quiet, prepared=prepared)
+    except (SceneError, ConfigError) as e:
+        return _fail(str(e))
+    pipeline.write_outputs(result, cfg, out)
+    if args.out is None:
+        _link_latest(out)
+    if not args.quiet:
+        m = result.metrics()
+        print(
+            f"{out}: {m['goals_reached']}/{m['goals_total']} goals reached, "
+            f"{m['collisions']} collisions, {m['sim_time_s']:.1f} s simulated in "
+            f"{m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}x real time)"
+        )
+        if cfg.log.rrd:
+            print(f"view it with: rerun {out / 'run.rrd'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""The cone sonar: the closed form for an infinite wall, hidden faces, profiles and noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.compiled import Segments, compile_scene
+from sim.scene import parse_scene
+from sim.sonar import SONAR_PROFILES, SonarConfig, SonarModel
+
+
+def _wall_model(cfg: SonarConfig | None = None) -> SonarModel:
+    # The line y = 0 from x = -100 to 100, i.e. an infinite wall for a 1 m cone.
+    seg = Segments(
+        np.array([[-100.0, 0.0]]),
+        np.array([[100.0, 0.0]]),
+        np.array([[0.0, -1.0]]),
+        np.zeros(1, dtype=int),
+    )
+    return SonarModel(cfg or SonarConfig(), seg)
+
+
+def closed_form(d_perp: float, phi: float, cfg: SonarConfig) -> float:
+    """The facts file's closed form for an infinite wall (phi: beam vs wall normal)."""
+    half = math.radians(cfg.cone_half_angle_deg)
+    inc = math.radians(cfg.incidence_max_deg)
+    if phi <= half:
+        r = d_perp
+    elif phi <= half + inc:
+        r = d_perp / math.cos(phi - half)
+    else:
+        return math.inf
+    return r if cfg.range_min_m <= r <= cfg.range_max_m else math.inf
+
+
+@pytest.mark.parametrize("d_perp", [0.03, 0.051, 0.2, 0.5, 0.8, 0.97, 1.0, 1.2])
+def test_infinite_wall_matches_closed_form(d_perp):
+    cfg = SonarConfig()
+    model = _wall_model(cfg)
+    phis = np.radians(np.linspace(-89.5, 89.5, 719))
+    # The sensor sits at (0.3, -d) below the wall; the beam points at the wall turned by phi.
+    yaws = math.pi / 2 + phis
+    xy = np.tile([0.3, -d_perp], (len(phis), 1))
+    got = model.exact(xy, yaws)
+    want = np.array([closed_form(d_perp, abs(p), cfg) for p in phis])
+    assert np.array_equal(np.isinf(got), np.isinf(want))
+    finite = np.isfinite(want)
+    assert np.max(np.abs(got[finite] - want[finite]), initial=0.0) < 1e-9
+
+
+def test_closed_form_boundaries():
+    cfg = SonarConfig()
+    model = _wall_model(cfg)
+    d = 0.5
+    for phi_deg, want in [
+        (15.0, d),
+        (60.0 - 1e-7, d / math.cos(math.radians(45 - 1e-7))),
+        (60.0 + 1e-6, math.inf),
+        (90.0, math.inf),
+        (180.0, math.inf),
+    ]:
+        r = model.exact(np.array([[0.0, -d]]), np.array([math.pi / 2 + math.radians(phi_deg)]))
+        assert r[0] == pytest.approx(want, abs=1e-9) if math.isfinite(want) else math.isinf(r[0])
+
+
+def test_both_faces_are_seen():
+    model = _wall_model()
+    above = model.exact(np.array([[0.0, 0.4]]), np.array([-math.pi / 2]))
+    below = model.exact(np.array([[0.0, -0.4]]), np.array([math.pi / 2]))
+    assert above[0] == pytest.approx(0.4, abs=1e-12)
+    assert below[0] == pytest.approx(0.4, abs=1e-12)
+
+
+def test_p3dx_profile_reaches_five_metres():
+    cfg = SonarConfig(profile="p3dx", sigma_range_m=0.0, sigma_range_frac=0.0, dropout_prob=0.0)
+    assert cfg.range_max_m == 5.0
+    r = _wall_model(cfg).exact(np.array([[0.0, -3.0]]), np.array([math.pi / 2]))
+    assert r[0] == pytest.approx(3.0, abs=1e-12)
+
+
+def test_profile_fills_unset_fields_only():
+    cfg = SonarConfig(profile="p3dx", sigma_range_m=0.05)
+    assert cfg.sigma_range_m == 0.05
+    assert cfg.sigma_range_frac == SONAR_PROFILES["p3dx"]["sigma_range_frac"]
+    with pytest.raises(ValueError):
+        SonarConfig(range_min_m=2.0)  # larger than the coppeliasim range of 1 m
+
+
+def test_hidden_faces_of_abutting_walls_give_no_echo(scene_dict, robot):
+    # Two wall pieces meet at x = 5; their shared faces are buried. A sensor looking along the
+    # wall at a grazing angle must see nothing (a face buried in the wall would answer).
+    walls = [
+        {"name": "a", "rect": [0.0, 5.0, 5.0, 5.15]},
+        {"name": "b", "rect": [5.0, 9.0, 5.0, 5.15]},
+    ]
+    scene = compile_scene(parse_scene(scene_dict(walls=walls)), robot)
+    xs = np.concatenate([scene.sonar.a[:, 0], scene.sonar.b[:, 0]])
+    vertical = np.abs(scene.sonar.n[:, 0]) > 0.5
+    assert not np.any(np.isclose(scene.sonar.a[vertical, 0], 5.0))  # x = 5 faces are gone
+    assert xs.min() == pytest.approx(0.0) and xs.max() == pytest.approx(9.0)
+    model = SonarModel(SonarConfig(), scene.sonar)
+    r = model.exact(np.array([[4.6, 4.7]]), np.array([math.radians(20.0)]))  # 70 deg incidence
+    assert math.isinf(r[0])
+
+
+def test_box_corner_reading(scene_dict, robot):
+    # A 1 x 1 box at [5, 6] x [5, 6], a sensor at (4.6, 4.5) aimed at the corner (5, 5): the
+    # ray meets the south face at 38.7 deg (seen) and the west face at 51.3 deg (not seen), so
+    # the reading is the corner, on the south face.
+    obstacles = [{"name": "box", "shape": "rect", "rect": [5.0, 6.0, 5.0, 6.0]}]
+    scene = compile_scene(parse_scene(scene_dict(walls=[], obstacles=obstacles)), robot)
+    model = SonarModel(SonarConfig(), scene.sonar)
+    r = model.exact(np.array([[4.6, 4.5]]), np.array([math.atan2(0.5, 0.4)]))
+    assert r[0] == pytest.approx(math.hypot(0.4, 0.5), abs=1e-9)
+    # Aimed 10 deg further left, the corner leaves the cone's axis but stays inside it.
+    r2 = model.exact(np.array([[4.6, 4.5]]), np.array([math.atan2(0.5, 0.4) + 0.17]))
+    assert r2[0] == pytest.approx(math.hypot(0.4, 0.5), abs=1e-9)
+
+
+def test_noise_statistics_match_the_configured_sigmas(rng):
+    cfg = SonarConfig(profile="p3dx", sigma_range_m=0.01, sigma_range_frac=0.01, dropout_prob=0.02)
+    model = _wall_model(cfg)
+    exact = np.full(200_000, 2.0)
+    noisy = model.add_noise(exact, rng)
+    kept = noisy[np.isfinite(noisy)]
+    assert np.mean(np.isinf(noisy)) == pytest.approx(0.02, abs=0.002)
+    assert np.std(kept - 2.0) == pytest.approx(0.01 + 0.01 * 2.0, rel=0.02)
+    assert abs(np.mean(kept - 2.0)) < 3 * 0.03 / math.sqrt(len(kept)) * 3
+
+
+def test_no_echo_stays_no_echo(rng):
+    cfg = SonarConfig(sigma_range_m=0.01)
+    out = _wall_model(cfg).add_noise(np.array([np.inf, 0.5]), rng)
+    assert math.isinf(out[0]) and math.isfinite(out[1])

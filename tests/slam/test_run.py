@@ -1,0 +1,138 @@
+"""``python -m slam.run`` end to end on the small scene, its outputs, and its bad-input paths."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from slam.config import load_config
+from slam.rrd import summarize_rrd
+from slam.trajectory import read_tum
+
+
+def _run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "slam.run", *map(str, args)], capture_output=True, text=True, cwd=cwd
+    )
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "small"
+    proc = _run("--scene", "small_room", "--seed", "3", "--out", out, "-q")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_run_folder_contents(small_run):
+    assert sorted(p.name for p in small_run.iterdir()) == [
+        "config.yaml",
+        "metrics.json",
+        "run.rrd",
+        "truth.tum",
+    ]
+    metrics = json.loads((small_run / "metrics.json").read_text())
+    assert metrics["complete"] and metrics["collisions"] == 0
+    assert metrics["goals_reached"] == metrics["goals_total"] == 2
+    t, poses = read_tum(small_run / "truth.tum")
+    assert len(t) == metrics["steps"] + 1
+    assert np.allclose(np.diff(t), 0.05)
+    # Starts at the scene's start, in F0: world (1, 2, 0 deg) -> F0 (2, 5, -90 deg).
+    assert np.allclose(poses[0], [2.0, 5.0, -np.pi / 2], atol=1e-6)
+    # Ends at the last goal of the mission (east_up, F0 (3.0, 1.0, 0 deg)) within tolerance.
+    assert np.hypot(*(poses[-1, :2] - [3.0, 1.0])) < 0.02
+
+
+def test_rrd_has_the_expected_entities_and_steps(small_run):
+    metrics = json.loads((small_run / "metrics.json").read_text())
+    n = metrics["steps"] + 1
+    s = summarize_rrd(small_run / "run.rrd")
+    for static in [
+        "/world",
+        "/world/F0",
+        "/world/scene/solid",
+        "/world/F0/axes",
+        "/world/F0/truth/robot/footprint",
+    ]:
+        assert s[static].static_rows >= 1, static
+    for per_step in [
+        "/world/F0/truth/robot",
+        "/world/F0/truth/robot/sonar/hits",
+        "/world/F0/truth/robot/sonar/cones",
+        "/metrics/wheel_cmd",
+    ]:
+        assert s[per_step].steps == set(range(n)), per_step
+    assert any(p.startswith("/world/F0/truth/path/c") for p in s)
+    assert s["/log"].temporal_rows >= 3  # two goals reached + mission complete
+    assert 0 in s["/world/F0/goal"].steps
+
+
+def test_config_reproduces_the_run(small_run, tmp_path):
+    out = tmp_path / "again"
+    proc = _run("--config", small_run / "config.yaml", "--out", out, "--no-rrd", "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "truth.tum").read_text() == (small_run / "truth.tum").read_text()
+    assert not (out / "run.rrd").exists()
+
+
+def test_existing_out_is_kept_without_force(small_run):
+    before = {p.name: p.read_bytes() for p in small_run.iterdir()}
+    proc = _run("--scene", "small_room", "--out", small_run)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "--force" in proc.stderr
+    assert {p.name: p.read_bytes() for p in small_run.iterdir()} == before
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--seed", "abc"], "argument --seed: invalid int value"),
+        (["--seed", "-1"], "seed: Input should be greater than or equal to 0"),
+        (["--duration", "nan"], "duration_s: must be a finite number"),
+        (["--duration", "0"], "duration_s: Input should be greater than 0"),
+        (["--scene", "nowhere"], "no such scene file or built-in scene"),
+        (["--mission", "nope"], "mission: scene 'advrob' has no mission 'nope'"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(args, message, tmp_path):
+    proc = _run(*args, "--out", tmp_path / "x", "--no-rrd")
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ({"sim": {"sonar": {"sigma_rang_m": 0.01}}}, "sim.sonar.sigma_rang_m: unknown key"),
+        ({"controller": {"gains": {"k_beta": 1.0}}}, "controller.gains: Value error, gains"),
+        ({"seed": 1.5}, "seed: Input should be a valid integer"),
+        ("[1, 2", "invalid YAML"),
+    ],
+)
+def test_bad_config_file(content, message, tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(content if isinstance(content, str) else yaml.safe_dump(content))
+    proc = _run("--config", cfg, "--out", tmp_path / "x")
+    assert proc.returncode == 2
+    line = proc.stderr.strip()
+    assert "\n" not in line and str(cfg) in line and message.replace("Value error, ", "") in line
+
+
+def test_unstable_gains_run_when_allowed(tmp_path):
+    cfg = load_config(None, {"controller": {"gains": {"k_beta": 0.5, "allow_unstable": True}}})
+    assert not cfg.controller.gains.stability().locally_stable
+
+
+def test_help_explains_every_option():
+    proc = _run("--help")
+    assert proc.returncode == 0
+    for opt in ["--scene", "--config", "--seed", "--duration", "--out", "--no-rrd", "--force"]:
+        assert opt in proc.stdout
