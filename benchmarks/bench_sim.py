@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine_line  # noqa: E402
+from _machine import machine_line
 
-from sim.simulator import Simulator  # noqa: E402
-from slam import pipeline  # noqa: E402
-from slam.config import RunConfig  # noqa: E402
+from sim.simulator import Simulator
+from slam import pipeline
+from slam.config import RunConfig
 
 TARGET_STEPS_PER_S = 10_000
 

@@ -16,9 +16,9 @@ pi), beta' = wrap(-theta - alpha') and v = -k_rho * rho (eq. 3.54-3.55).
 
 The controller steers the wheel-axle centre (an exact unicycle) to the axle's goal pose; the
 reported reference point of the P3-DX lies ``control_offset_m`` (0.0445 m) behind it, so
-steering the reference point directly would add a lateral velocity the law does not model. Near the goal,
-when only heading is left, the robot turns in place about the axle, which leaves the axle
-where it is and brings the reference point exactly to its goal.
+steering the reference point directly would add a lateral velocity the law does not model.
+Near the goal, when only heading is left, the robot turns in place about the axle, which
+leaves the axle where it is and brings the reference point exactly to its goal.
 """
 
 from __future__ import annotations
