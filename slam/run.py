@@ -145,7 +145,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}x real time)"
         )
         if cfg.log.rrd:
-            print(f"view it with: rerun {out / 'run.rrd'}")
+            viewer = Path(sys.executable).parent / "rerun"
+            viewer_cmd = str(viewer) if viewer.exists() else "rerun"
+            print(f"view it with: {viewer_cmd} {out / 'run.rrd'}")
     return 0
 
 
