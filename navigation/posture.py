@@ -23,6 +23,7 @@ leaves the axle where it is and brings the reference point exactly to its goal.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -102,6 +103,12 @@ class PostureConfig(BaseModel):
     tol_rho_m: float = Field(0.01, gt=0, description="goal reached when closer than this ...")
     tol_theta_deg: float = Field(1.0, gt=0, description="... and the heading error is below this")
     allow_reverse: bool = Field(True, description="drive backwards to goals behind the robot")
+    reverse_max_m: float | None = Field(
+        None,
+        gt=0,
+        description="drive backwards only to goals closer than this (None: any); "
+        "a farther goal behind the robot is faced first by turning in place",
+    )
     k_turn: float = Field(3.0, gt=0, description="gain of the final turn in place [1/s]")
 
 
@@ -129,18 +136,31 @@ class PostureController:
         self._offset = control_offset_m
         self._goal: np.ndarray | None = None
         self._direction = 1
+        self._facing = False
         self._reached = False
+        self._tol_rho = cfg.tol_rho_m
         self._tol_theta = math.radians(cfg.tol_theta_deg)
 
     @property
     def goal(self) -> np.ndarray | None:
         return self._goal
 
-    def set_goal(self, goal_pose: np.ndarray) -> None:
-        """New goal posture ``[x, y, theta]`` (same frame as the poses given to ``__call__``)."""
+    def set_goal(
+        self,
+        goal_pose: np.ndarray,
+        tol_rho_m: float | None = None,
+        tol_theta_deg: float | None = None,
+    ) -> None:
+        """New goal posture ``[x, y, theta]`` (same frame as the poses given to ``__call__``),
+        with tolerances that default to the configuration's."""
         self._goal = np.asarray(goal_pose, dtype=float).copy()
         self._direction = 0  # chosen from the first pose, then kept
+        self._facing = False
         self._reached = False
+        self._tol_rho = self.cfg.tol_rho_m if tol_rho_m is None else tol_rho_m
+        self._tol_theta = math.radians(
+            self.cfg.tol_theta_deg if tol_theta_deg is None else tol_theta_deg
+        )
 
     def _axle(self, pose: np.ndarray) -> tuple[float, float]:
         d = self._offset
@@ -159,18 +179,25 @@ class PostureController:
         alpha = wrap_angle(math.atan2(dy, dx) - pose[2])
         if self._direction == 0:
             behind = abs(alpha) > math.pi / 2
-            self._direction = -1 if (behind and self.cfg.allow_reverse) else 1
+            near = self.cfg.reverse_max_m is None or rho <= self.cfg.reverse_max_m
+            self._direction = -1 if (behind and self.cfg.allow_reverse and near) else 1
+            self._facing = self._direction > 0 and behind
         if self._direction < 0:
             alpha = wrap_angle(alpha + math.pi)
         # theta in the goal frame is -heading_err, so beta = wrap(-theta - alpha).
         beta = wrap_angle(heading_err - alpha)
 
-        if self._reached or (rho_ref < self.cfg.tol_rho_m and abs(heading_err) < self._tol_theta):
+        if self._reached or (rho_ref < self._tol_rho and abs(heading_err) < self._tol_theta):
             self._reached = True
             return PostureOutput(0.0, 0.0, rho_ref, alpha, beta, heading_err, self._direction, True)
 
         k = self.cfg.gains
-        if rho < 0.5 * self.cfg.tol_rho_m:
+        if self._facing and abs(alpha) < math.pi / 3:
+            self._facing = False
+        if self._facing:
+            # A far goal behind the robot: face it in place first (the law needs alpha in I1).
+            v, omega = 0.0, self.cfg.k_turn * alpha
+        elif rho < 0.5 * self._tol_rho:
             # Only heading is left: turn in place about the axle.
             v, omega = 0.0, self.cfg.k_turn * heading_err
         else:
@@ -178,3 +205,22 @@ class PostureController:
             omega = k.k_alpha * alpha + k.k_beta * beta
         v, omega = saturate_twist(v, omega, self.cfg.v_max_m_s, self.cfg.omega_max_rad_s)
         return PostureOutput(v, omega, rho_ref, alpha, beta, heading_err, self._direction, False)
+
+    def predict(self, pose: np.ndarray, horizon_s: float, dt: float = 0.1) -> np.ndarray:
+        """Poses (K, 3) the closed loop would follow from ``pose`` over ``horizon_s`` (unicycle
+        at the axle, this controller's limits), without changing this controller's state."""
+        sim = copy.copy(self)
+        d = self._offset
+        p = np.asarray(pose, dtype=float).copy()
+        out = []
+        for _ in range(max(1, round(horizon_s / dt))):
+            o = sim(p)
+            if o.reached:
+                break
+            ax, ay = p[0] + d * math.cos(p[2]), p[1] + d * math.sin(p[2])
+            th = p[2] + o.omega * dt
+            mid = p[2] + 0.5 * o.omega * dt
+            ax, ay = ax + o.v * dt * math.cos(mid), ay + o.v * dt * math.sin(mid)
+            p = np.array([ax - d * math.cos(th), ay - d * math.sin(th), th])
+            out.append(p)
+        return np.array(out).reshape(-1, 3)

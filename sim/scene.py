@@ -253,12 +253,50 @@ class Room(_Strict):
     rect: Rect
 
 
+class GoalStep(_Strict):
+    """Drive to a named goal; tolerances and timeout default to the run configuration's."""
+
+    goal: str
+    tolerance_m: PositiveFloat | None = None
+    tolerance_deg: PositiveFloat | None = None
+    timeout_s: PositiveFloat | None = None
+
+
+class DoorStep(_Strict):
+    """Cross a named doorway from the side the robot is on."""
+
+    door: str
+    timeout_s: PositiveFloat | None = None
+
+
+class ScanStep(_Strict):
+    """Turn in place (a full turn by default) to gather sonar points."""
+
+    scan_deg: float = 360.0
+
+
+class WallFollowStep(_Strict):
+    """Follow the wall on one side at a set distance for a length of travel."""
+
+    wall_follow: Literal["left", "right"]
+    distance_m: PositiveFloat = 0.4
+    length_m: PositiveFloat = 3.0
+    timeout_s: PositiveFloat | None = None
+
+
+MissionStep = str | GoalStep | DoorStep | ScanStep | WallFollowStep
+
+
 class Mission(_Strict):
-    """A named, ordered list of the scene's goals."""
+    """A named sequence of steps: goal names (shorthand), goals, doors, scans, wall following."""
 
     name: str
     description: str = ""
-    goals: list[str] = Field(min_length=1)
+    bootstrap: Literal["scan_turn"] | None = None
+    steps: list[MissionStep] = Field(min_length=1)
+
+    def normalised_steps(self) -> list[GoalStep | DoorStep | ScanStep | WallFollowStep]:
+        return [GoalStep(goal=s) if isinstance(s, str) else s for s in self.steps]
 
 
 class Scene(_Strict):
@@ -288,11 +326,16 @@ class Scene(_Strict):
                     raise ValueError(f"duplicate name '{item.name}'")
                 seen.add(item.name)
         goal_names = {g.name for g in self.goals_f0}
+        door_names = {d.name for d in self.doorways}
         for i, m in enumerate(self.missions):
-            for j, g in enumerate(m.goals):
-                if g not in goal_names:
+            for j, step in enumerate(m.normalised_steps()):
+                if isinstance(step, GoalStep) and step.goal not in goal_names:
                     raise ValueError(
-                        f"missions[{i}].goals[{j}]: '{g}' is not one of the goals_f0 names"
+                        f"missions[{i}].steps[{j}]: '{step.goal}' is not one of the goals_f0 names"
+                    )
+                if isinstance(step, DoorStep) and step.door not in door_names:
+                    raise ValueError(
+                        f"missions[{i}].steps[{j}]: '{step.door}' is not one of the doorways"
                     )
         return self
 
@@ -320,6 +363,12 @@ class Scene(_Strict):
                 return m
         names = ", ".join(m.name for m in self.missions)
         raise KeyError(f"scene '{self.name}' has no mission '{name}' (missions: {names})")
+
+    def doorway(self, name: str) -> Doorway:
+        for d in self.doorways:
+            if d.name == name:
+                return d
+        raise KeyError(f"scene '{self.name}' has no doorway '{name}'")
 
     def goal(self, name: str) -> Goal:
         for g in self.goals_f0:

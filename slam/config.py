@@ -13,6 +13,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
@@ -58,6 +59,7 @@ def _default_controller() -> PostureConfig:
         omega_max_rad_s=1.5,
         tol_rho_m=0.02,
         tol_theta_deg=2.0,
+        reverse_max_m=1.0,
     )
 
 
@@ -68,10 +70,10 @@ class RunConfig(_Strict):
     seed: int = Field(0, ge=0, description="root seed of every random draw of the run")
     duration_s: float = Field(600.0, gt=0, description="longest simulated time [s]")
     mission: str | None = Field(None, description="mission of the scene (default: its first)")
-    goal_timeout_s: float = Field(120.0, gt=0, description="give up a goal after this long [s]")
     robot: RobotSpec = RobotSpec()
     sim: SimConfig = Field(default_factory=_default_sim)
     controller: PostureConfig = Field(default_factory=_default_controller)
+    navigation: NavigationConfig = NavigationConfig()
     log: LogConfig = LogConfig()
 
 

@@ -16,11 +16,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from navigation.kinematics import wheel_command
-from navigation.mission import GoalOutcome, GoalSequencer, GoalSpec
+from navigation.navigator import Doorway, Navigator, StepOutcome, Task
 from sim import geometry as geo
 from sim.compiled import CompiledScene, compile_scene
-from sim.scene import load_scene, resolve_scene_path
+from sim.scene import DoorStep, GoalStep, Mission, ScanStep, load_scene, resolve_scene_path
 from sim.simulator import Simulator
 from slam.config import ConfigError, RunConfig, dump_config
 from slam.files import atomic_write_text
@@ -35,7 +34,7 @@ class RunResult:
     t: np.ndarray  # (N,)
     truth_f0: np.ndarray  # (N, 3)
     wheel_cmd: np.ndarray  # (N, 2) request sent after frame k [rad/s]
-    goals: list[GoalOutcome]
+    outcomes: list[StepOutcome]  # one per mission step
     collisions: int
     collision_steps: int
     wall_time_s: float
@@ -60,13 +59,19 @@ class RunResult:
             "sim_time_s": round(float(self.t[-1]), 4),
             "wall_time_s": round(self.wall_time_s, 3),
             "real_time_factor": round(float(self.t[-1]) / max(self.wall_time_s, 1e-9), 1),
-            "goals_reached": sum(g.status == "reached" for g in self.goals),
+            "goals_reached": sum(s.status == "reached" for s in self.goals),
             "goals_total": len(self.goals),
+            "steps_done": sum(s.status == "reached" for s in self.outcomes),
+            "steps_total": len(self.outcomes),
             "collisions": self.collisions,
             "collision_steps": self.collision_steps,
             "path_length_m": round(self.path_length_m, 3),
-            "goals": [_clean(asdict(g)) for g in self.goals],
+            "mission": [_clean(asdict(s)) for s in self.outcomes],
         }
+
+    @property
+    def goals(self) -> list[StepOutcome]:
+        return [s for s in self.outcomes if s.kind == "goal"]
 
 
 def _clean(d: dict) -> dict:
@@ -85,10 +90,13 @@ def _clean(d: dict) -> dict:
 
 @dataclass(frozen=True)
 class Prepared:
-    """The checked inputs of a run: the compiled scene and the mission's goals (in F0)."""
+    """The checked inputs of a run: the compiled scene, the navigator's tasks (in F0), an
+    optional bootstrap behaviour and the start pose (world frame)."""
 
     scene: CompiledScene
-    goals: list[GoalSpec]
+    tasks: list[Task]
+    bootstrap: str | None
+    start_world: np.ndarray
 
 
 def prepare(cfg: RunConfig) -> Prepared:
@@ -99,11 +107,64 @@ def prepare(cfg: RunConfig) -> Prepared:
         mission = scene.scene.mission(cfg.mission)
     except KeyError as e:
         raise ConfigError(f"mission: {e.args[0]}") from None
-    goals = [
-        GoalSpec(name, scene.scene.goal(name).as_array(), cfg.goal_timeout_s)
-        for name in mission.goals
-    ]
-    return Prepared(scene, goals)
+    return Prepared(scene, mission_tasks(scene, mission, cfg), mission.bootstrap, scene.start_pose)
+
+
+def f0_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
+    """Bounding box in F0 of the scene's bounds."""
+    xmin, xmax, ymin, ymax = scene.bounds
+    corners = np.array([[xmin, ymin, 0], [xmax, ymin, 0], [xmax, ymax, 0], [xmin, ymax, 0]])
+    f0 = scene.world_to_f0(corners)
+    return (f0[:, 0].min(), f0[:, 0].max(), f0[:, 1].min(), f0[:, 1].max())
+
+
+def mission_tasks(scene: CompiledScene, mission: Mission, cfg: RunConfig) -> list[Task]:
+    """The mission's steps as navigator tasks, everything expressed in F0."""
+    nav = cfg.navigation
+    to_f0 = geo.inverse(scene.f0_pose)
+    tasks = []
+    for step in mission.normalised_steps():
+        if isinstance(step, GoalStep):
+            tasks.append(
+                Task(
+                    "goal",
+                    step.goal,
+                    pose=scene.scene.goal(step.goal).as_array(),
+                    tol_m=step.tolerance_m,
+                    tol_deg=step.tolerance_deg,
+                    timeout_s=step.timeout_s or nav.goal_timeout_s,
+                )
+            )
+        elif isinstance(step, DoorStep):
+            d = scene.scene.doorway(step.door)
+            opening = geo.transform_points(to_f0, np.asarray(d.opening, dtype=float))
+            tasks.append(
+                Task(
+                    "door",
+                    d.name,
+                    door=Doorway(d.name, opening, d.depth),
+                    timeout_s=step.timeout_s or nav.door_timeout_s,
+                )
+            )
+        elif isinstance(step, ScanStep):
+            tasks.append(
+                Task(
+                    "scan",
+                    f"scan {step.scan_deg:g} deg",
+                    scan_rad=np.radians(step.scan_deg),
+                    timeout_s=nav.goal_timeout_s,
+                )
+            )
+        else:
+            tasks.append(
+                Task(
+                    "wall_follow",
+                    f"{step.wall_follow} wall",
+                    wall=(step.wall_follow, step.distance_m, step.length_m),
+                    timeout_s=step.timeout_s or nav.goal_timeout_s,
+                )
+            )
+    return tasks
 
 
 def run(
@@ -114,8 +175,16 @@ def run(
     prepared = prepared or prepare(cfg)
     scene = prepared.scene
     rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
-    sim = Simulator(scene, cfg.robot, cfg.sim, rng)
-    navigator = GoalSequencer(prepared.goals, cfg.controller, cfg.robot.axle_offset_m)
+    sim = Simulator(scene, cfg.robot, cfg.sim, rng, start_pose=prepared.start_world)
+    navigator = Navigator(
+        prepared.tasks,
+        cfg.robot,
+        cfg.controller,
+        cfg.navigation,
+        f0_extent(scene),
+        sim.dt,
+        bootstrap=prepared.bootstrap,
+    )
     world_to_f0 = geo.inverse(scene.f0_pose)
     n_max = round(cfg.duration_s / sim.dt)
 
@@ -140,13 +209,14 @@ def run(
                 )
         pose = geo.compose(world_to_f0, frame.true_pose)
         t[k], truth[k] = frame.t, pose
-        command = navigator.update(pose, frame.t)
+        command = navigator.update(pose, frame.sonar_ranges, frame.t)
         for ev in command.events:
             logger.event(f"t={ev.t:.2f} s: {ev.text}", ev.level)
-        if navigator.current is not None and navigator.current is not shown_goal:
-            shown_goal = navigator.current
-            logger.goal(shown_goal.name, shown_goal.pose)
-        wheels = wheel_command(command.v, command.omega, cfg.robot)
+        goal = navigator.current_goal()
+        if goal is not None and goal[0] != shown_goal:
+            shown_goal = goal[0]
+            logger.goal(*goal)
+        wheels = command.wheels
         cmds[k] = wheels
         logger.step(pose, frame.sonar_ranges, wheels, command.goal_distance)
         if navigator.done or k == n_max:
@@ -160,7 +230,7 @@ def run(
         t=t[: k + 1],
         truth_f0=truth[: k + 1],
         wheel_cmd=cmds[: k + 1],
-        goals=navigator.outcomes,
+        outcomes=navigator.outcomes,
         collisions=sim.collisions,
         collision_steps=collision_steps,
         wall_time_s=time.perf_counter() - wall0,

@@ -15,6 +15,7 @@ f0_world:   # main room, north-east inner corner; x0 west along the partition, y
   y_axis: [0.0, -1.0]
 start_world: {x: -3.525, y: -3.225, yaw_deg: 135.0}   # = F0 (4.275, 3.425, -45 deg)
 goals_f0:   # suggested goals, checked for clearance (advrob_scene.toml); ghost_default is in the .ttt
+  - {name: home, x: 4.6, y: 3.1, yaw_deg: -45.0}   # world [-3.85, -2.9, 135.0]: near the start
   - {name: ghost_default, x: 8.75, y: 0.8, yaw_deg: 180.0}   # world [-8.0, -0.6, 0.0]
   - {name: room_centre, x: 6.1, y: 3.9, yaw_deg: 180.0}   # world [-5.35, -3.7, 0.0]
   - {name: south_east_area, x: 2.25, y: 6.0, yaw_deg: 90.0}   # world [-1.5, -5.8, -90.0]
@@ -24,9 +25,27 @@ goals_f0:   # suggested goals, checked for clearance (advrob_scene.toml); ghost_
   - {name: before_right_door, x: 4.28, y: 1.2, yaw_deg: -90.0}   # world [-3.53, -1.0, 90.0]
   - {name: east_office_via_right_door, x: 3.75, y: -1.8, yaw_deg: -90.0}   # world [-3.0, 2.0, 90.0]
 missions:
+  - name: tour
+    description: >-
+      every reference goal of the scene: the main room, the west office through the left door,
+      the east office through the right door, then back near the start
+    steps:
+      - room_centre
+      - beside_conference_table
+      - ghost_default
+      - before_left_door
+      - {door: left_door}
+      - west_office_via_left_door
+      - {door: left_door}
+      - before_right_door
+      - {door: right_door}
+      - east_office_via_right_door
+      - {door: right_door}
+      - south_east_area
+      - home
   - name: open_floor
     description: goals in the main room that the posture controller reaches without obstacle avoidance
-    goals: [room_centre, beside_conference_table, ghost_default, south_east_area]
+    steps: [room_centre, beside_conference_table, ghost_default, south_east_area]
 rooms:
   - {name: main_room, rect: [-11.451, 0.753, -7.666, 0.197]}
   - {name: west_office, rect: [-11.451, -6.13, 0.347, 4.244]}
@@ -64,9 +83,9 @@ door_leaves:   # both hinged doors saved open at -90 deg, leaves swung into the 
 obstacles:
   - {name: cupboard_main, shape: rect, rect: [-5.675, -4.475, -0.415, 0.165], sonar_visible: true, blocks_robot: true, z: [0.0, 1.97]}   # certainty: high
   - {name: plant0_pot, shape: circle, center: [-8.625, -0.125], radius: 0.15, sonar_visible: true, blocks_robot: true, z: [0.0, 0.33]}   # certainty: high
-  - {name: plant0_foliage, shape: rect, rect: [-8.995, -8.211, -0.56, 0.226], sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # certainty: medium
+  - {name: plant0_foliage, shape: circle, center: [-8.625, -0.125], radius: 0.3, sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # leaves at sonar height: a 0.3 m circle stands for the mesh (its bounding box is [-8.995, -8.211, -0.56, 0.226], medium certainty)
   - {name: plant2_pot, shape: circle, center: [-0.725, -6.6], radius: 0.15, sonar_visible: true, blocks_robot: true, z: [0.0, 0.33]}   # certainty: high
-  - {name: plant2_foliage, shape: rect, rect: [-1.095, -0.311, -7.035, -6.249], sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # certainty: medium
+  - {name: plant2_foliage, shape: circle, center: [-0.725, -6.6], radius: 0.3, sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # leaves at sonar height: a 0.3 m circle stands for the mesh (its bounding box is [-1.095, -0.311, -7.035, -6.249], medium certainty)
   - {name: conference_table_top, shape: rect, rect: [-10.66, -8.59, -6.032, -4.718], sonar_visible: false, blocks_robot: false, z: [0.598, 0.698]}   # certainty: high
   - {name: conference_table_legs, shape: squares, side: 0.055, centers: [[-10.6275, -5.9995], [-10.6275, -4.7505], [-8.6225, -5.9995], [-8.6225, -4.7505]], sonar_visible: true, blocks_robot: true, z: [0.0, 0.69]}   # certainty: high
   - {name: conference_chair_a, shape: polygon, polygon: [[-10.41, -6.424], [-10.014, -6.653], [-9.712, -6.13], [-10.108, -5.902]], sonar_visible: true, blocks_robot: true, z: [0.0, 0.85]}   # certainty: medium
@@ -78,11 +97,11 @@ obstacles:
   - {name: west_office_chair, shape: polygon, polygon: [[-8.019, 3.21], [-7.916, 2.824], [-7.481, 2.94], [-7.584, 3.326]], sonar_visible: true, blocks_robot: true, z: [0.0, 0.9]}   # certainty: medium
   - {name: west_office_cupboard, shape: rect, rect: [-8.3, -7.1, 0.36, 0.94], sonar_visible: true, blocks_robot: true, z: [0.0, 1.97]}   # certainty: high
   - {name: west_office_plant, shape: circle, center: [-6.65, 1.0], radius: 0.15, sonar_visible: true, blocks_robot: true, z: [0.0, 1.105]}   # certainty: high (pot) / medium (foliage)
-  - {name: west_office_plant_foliage, shape: rect, rect: [-7.02, -6.236, 0.565, 1.351], sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # bounding box of the leaves (medium)
+  - {name: west_office_plant_foliage, shape: circle, center: [-6.65, 1.0], radius: 0.3, sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # leaves at sonar height: a 0.3 m circle stands for the mesh (its bounding box is [-7.02, -6.236, 0.565, 1.351], medium certainty)
   - {name: east_office_desk_top, shape: rect, rect: [-5.45, -4.65, 2.027, 4.022], sonar_visible: false, blocks_robot: false, z: [0.598, 0.698]}   # certainty: high
   - {name: east_office_desk_legs, shape: squares, side: 0.055, centers: [[-5.4175, 2.0595], [-4.6825, 2.0595], [-5.4175, 3.9895], [-4.6825, 3.9895]], sonar_visible: true, blocks_robot: true, z: [0.0, 0.69]}   # certainty: high
   - {name: bill_seated_person_and_chair, shape: rect, rect: [-4.98, -4.14, 2.61, 3.24], sonar_visible: true, blocks_robot: true, z: [0.0, 1.27]}   # certainty: medium
   - {name: east_office_side_table_top, shape: rect, rect: [-2.025, -0.825, 0.421, 0.929], sonar_visible: false, blocks_robot: false, z: [0.748, 0.848]}   # certainty: high
   - {name: east_office_side_table_legs, shape: squares, side: 0.055, centers: [[-1.9925, 0.4535], [-1.9925, 0.8965], [-0.8575, 0.4535], [-0.8575, 0.8965]], sonar_visible: true, blocks_robot: true, z: [0.0, 0.84]}   # certainty: high
   - {name: east_office_plant, shape: circle, center: [-0.25, 0.65], radius: 0.15, sonar_visible: true, blocks_robot: true, z: [0.0, 1.105]}   # certainty: high (pot) / medium (foliage)
-  - {name: east_office_plant_foliage, shape: rect, rect: [-0.62, 0.164, 0.215, 1.001], sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # bounding box of the leaves (medium)
+  - {name: east_office_plant_foliage, shape: circle, center: [-0.25, 0.65], radius: 0.3, sonar_visible: true, blocks_robot: false, z: [0.0, 1.105]}   # leaves at sonar height: a 0.3 m circle stands for the mesh (its bounding box is [-0.62, 0.164, 0.215, 1.001], medium certainty)

@@ -24,7 +24,7 @@ goals_f0:
 missions:
   - name: corners
     description: goals that need no obstacle avoidance
-    goals: [south_middle, east_up]
+    steps: [south_middle, east_up]
 rooms:
   - {name: room, rect: [0.0, 6.0, 0.0, 4.0]}
 walls:

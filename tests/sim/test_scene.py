@@ -150,8 +150,12 @@ BAD_SCENES = {
         "duplicate name 's'",
     ),
     "mission with an unknown goal": (
-        lambda d: d.update(missions=[{"name": "m", "goals": ["nowhere"]}]),
-        "missions[0].goals[0]: 'nowhere' is not one of the goals_f0 names",
+        lambda d: d.update(missions=[{"name": "m", "steps": ["nowhere"]}]),
+        "missions[0].steps[0]: 'nowhere' is not one of the goals_f0 names",
+    ),
+    "mission with an unknown door": (
+        lambda d: d.update(missions=[{"name": "m", "steps": [{"door": "gate"}]}]),
+        "missions[0].steps[0]: 'gate' is not one of the doorways",
     ),
     "wrong type": (lambda d: d.update(circle_sides="many"), "circle_sides: Input should be"),
 }

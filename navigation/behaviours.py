@@ -1,0 +1,187 @@
+"""Behaviours: small controllers that own the robot for a while and say when they are done.
+
+Each behaviour gets the pose estimate, the 16 sonar ranges and the time, and returns a twist
+(v, omega) of the axle centre plus its status. Indices below are 0-based (US1 is index 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.geometry import wrap_angle
+
+# Sonar indices of the P3-DX ring (0-based): side pairs at +/-90 deg, front, diagonals.
+LEFT_FRONT, LEFT_REAR = 0, 15  # US1, US16 at +90 deg
+RIGHT_FRONT, RIGHT_REAR = 7, 8  # US8, US9 at -90 deg
+FRONT = (2, 3, 4, 5)  # US3..US6: +30, +10, -10, -30 deg
+LEFT_DIAG, RIGHT_DIAG = 1, 6  # US2 (+50 deg), US7 (-50 deg)
+
+
+@dataclass
+class Output:
+    v: float
+    omega: float
+    done: bool = False
+    events: list[tuple[str, str]] = field(default_factory=list)  # (kind, text)
+
+
+class ScanTurn:
+    """Turn in place by ``angle_rad`` (a full turn by default) to gather sonar points."""
+
+    def __init__(self, angle_rad: float = 2 * math.pi, omega: float = 0.8):
+        self.remaining = abs(angle_rad)
+        self.sign = 1.0 if angle_rad >= 0 else -1.0
+        self.omega = abs(omega)
+        self._last: float | None = None
+
+    def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> Output:
+        if self._last is not None:
+            self.remaining -= abs(wrap_angle(float(pose[2] - self._last)))
+        self._last = float(pose[2])
+        if self.remaining <= 0.0:
+            return Output(0.0, 0.0, True, [("scan_done", "scan turn done")])
+        # Slow down over the last 0.3 rad so that the turn ends where it should.
+        w = self.omega * min(1.0, max(0.25, self.remaining / 0.3))
+        return Output(0.0, self.sign * w)
+
+
+class WallFollow:
+    """Follow a wall on ``side`` ("left" or "right") at ``distance_m`` from the robot's side.
+
+    The wall's distance and angle come from the two side sonars (front and rear, 0.217 m
+    apart). A front echo closer than ``distance_m`` + half the body length means a concave
+    corner: turn away in place. Losing both side echoes after having the wall means a convex
+    corner: arc round it. Done after ``length_m`` of travel, or at the first corner if
+    ``stop_at_corner``.
+    """
+
+    def __init__(
+        self,
+        side: str,
+        distance_m: float,
+        length_m: float,
+        sonar_xy: np.ndarray,
+        speed: float = 0.25,
+        stop_at_corner: bool = False,
+    ):
+        if side not in ("left", "right"):
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        self.s = 1.0 if side == "left" else -1.0
+        self.side = side
+        self.d_set = distance_m
+        self.length = length_m
+        self.speed = speed
+        self.stop_at_corner = stop_at_corner
+        front_i, rear_i = (LEFT_FRONT, LEFT_REAR) if side == "left" else (RIGHT_FRONT, RIGHT_REAR)
+        self._fi, self._ri = front_i, rear_i
+        self._base = float(sonar_xy[front_i, 0] - sonar_xy[rear_i, 0])
+        self._y_off = float(abs(sonar_xy[front_i, 1]))
+        self._travelled = 0.0
+        self._last_xy: np.ndarray | None = None
+        self._had_wall = False
+        self._state = "follow"
+        self.corners: list[str] = []
+
+    def wall_estimate(self, ranges: np.ndarray) -> tuple[float, float] | None:
+        """(distance of the robot's side to the wall [m], wall angle vs heading [rad])."""
+        f, r = ranges[self._fi], ranges[self._ri]
+        if not (math.isfinite(f) and math.isfinite(r)):
+            return None
+        angle = math.atan2(f - r, self._base)  # > 0: the wall diverges ahead
+        dist = 0.5 * (f + r) * math.cos(angle) + self._y_off - 0.2075
+        return dist, angle
+
+    def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> Output:
+        if self._last_xy is not None:
+            self._travelled += float(np.hypot(*(pose[:2] - self._last_xy)))
+        self._last_xy = pose[:2].copy()
+        events: list[tuple[str, str]] = []
+        if self._travelled >= self.length:
+            return Output(
+                0.0, 0.0, True, [("wall_follow_done", f"followed {self._travelled:.1f} m")]
+            )
+        front = float(np.min(ranges[list(FRONT)]))
+        estimate = self.wall_estimate(ranges)
+        if front < self.d_set + 0.05:
+            if self._state != "concave":
+                self.corners.append("concave")
+                events.append(("corner", f"concave corner on the {self.side}"))
+                self._state = "concave"
+                if self.stop_at_corner:
+                    return Output(0.0, 0.0, True, events)
+            return Output(0.0, -self.s * 0.6, False, events)
+        if estimate is None:
+            if self._had_wall and self._state == "follow":
+                self.corners.append("convex")
+                events.append(("corner", f"convex corner on the {self.side}"))
+                self._state = "convex"
+                if self.stop_at_corner:
+                    return Output(0.0, 0.0, True, events)
+            # Arc towards the wall side: round a convex corner, or find a wall at all.
+            radius = self.d_set + 0.2
+            return Output(0.6 * self.speed, self.s * 0.6 * self.speed / radius, False, events)
+        self._had_wall = True
+        self._state = "follow"
+        dist, angle = estimate
+        # Steer to cancel the distance error and the relative angle of the wall.
+        omega = self.s * (2.0 * (dist - self.d_set) + 1.5 * angle)
+        omega = float(np.clip(omega, -1.0, 1.0))
+        return Output(self.speed * (1.0 - min(0.6, abs(angle))), omega, False, events)
+
+
+class DoorPass:
+    """Cross a doorway: reach a staging pose in front of it, then drive through on its centre
+    line, correcting the lateral error from the pose and, between the posts, from the side
+    sonars (which see both posts when centred).
+
+    ``opening``: the two ends of the clear span (same frame as the poses); ``depth``: wall
+    thickness. The robot crosses from the side it is on to the other side.
+    """
+
+    def __init__(
+        self,
+        opening: np.ndarray,
+        depth: float,
+        pose: np.ndarray,
+        staging_m: float = 1.2,
+        exit_m: float = 0.9,
+        speed: float = 0.25,
+    ):
+        p0, p1 = np.asarray(opening, dtype=float)
+        self.center = 0.5 * (p0 + p1)
+        along = (p1 - p0) / np.linalg.norm(p1 - p0)
+        normal = np.array([-along[1], along[0]])
+        if float(normal @ (pose[:2] - self.center)) > 0:
+            normal = -normal  # point from the robot's side through the doorway
+        self.normal = normal
+        self.heading = math.atan2(normal[1], normal[0])
+        self.width = float(np.linalg.norm(p1 - p0))
+        self.staging = np.array([*(self.center - staging_m * normal), self.heading])
+        self.exit_s = exit_m + 0.5 * depth
+        self.speed = speed
+        self.phase = "approach"  # approach -> cross -> done (approach is driven by the navigator)
+
+    def lateral_error(self, pose: np.ndarray) -> tuple[float, float]:
+        """(signed distance of the base point left of the centre line, distance along it)."""
+        rel = pose[:2] - self.center
+        along = float(rel @ self.normal)
+        left = float(rel @ np.array([-self.normal[1], self.normal[0]]))
+        return left, along
+
+    def cross(self, pose: np.ndarray, ranges: np.ndarray) -> Output:
+        lateral, along = self.lateral_error(pose)
+        if along >= self.exit_s:
+            self.phase = "done"
+            return Output(0.0, 0.0, True, [("door_passed", "doorway crossed")])
+        # Between the posts both side sonars see the frame: their difference is twice the
+        # lateral offset, measured, not estimated.
+        left = min(ranges[LEFT_FRONT], ranges[LEFT_REAR])
+        right = min(ranges[RIGHT_FRONT], ranges[RIGHT_REAR])
+        if abs(along) < 0.4 and left < 0.5 and right < 0.5:
+            lateral = 0.5 * (right - left)
+        heading_err = wrap_angle(float(pose[2] - self.heading))
+        omega = float(np.clip(-2.5 * lateral - 2.0 * heading_err, -0.8, 0.8))
+        return Output(self.speed, omega)

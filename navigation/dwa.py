@@ -1,0 +1,266 @@
+"""The better avoider: a dynamic window over remembered echoes, guided by a navigation function.
+
+Why this one. Braitenberg (and any purely reactive law added to the goal controller) looks at
+one reading at a time: with a sparse 16-cone ring it forgets an obstacle as soon as it leaves
+the cones, and it has stable equilibria in front of walls and in concave corners, where the
+goal's pull and the sonars' push cancel. A vector-field histogram fixes the memory but treats
+the P3-DX (0.519 x 0.415 m, base point off the centre of rotation) as a circle and still has the
+local minima. The dynamic window approach (Fox, Burgard & Thrun 1997) scores short arcs
+(v, omega) held for a horizon, checking the true footprint rectangle against the remembered
+echo cells (``navigation.memory``), so it never chooses a move that would touch something it
+has seen. Its goal term is the progress along a navigation function (cost-to-go computed by
+Dijkstra over the same memory, ``navigation.navfn``), as in Brock & Khatib's global dynamic
+window: the robot is drawn around obstacles instead of towards them, which removes the limit
+cycles in front of walls. Near the goal, when the posture controller's own command is free,
+that command is used as is, so the final posture is exactly the Siegwart controller's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from navigation.navfn import NavigationFunction, blocked_cells
+
+
+class DWAConfig(BaseModel):
+    """Dynamic window parameters (speeds of the axle centre)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    v_max_m_s: float = Field(0.5, gt=0)
+    v_min_m_s: float = Field(-0.15, le=0, description="slowest (most backwards) speed")
+    omega_max_rad_s: float = Field(1.5, gt=0)
+    n_v: int = Field(9, ge=2)
+    n_omega: int = Field(17, ge=3)
+    horizon_s: float = Field(1.5, gt=0, description="how long each arc is held")
+    n_t: int = Field(6, ge=2, description="footprint checks along each arc")
+    margin_m: float = Field(0.05, ge=0, description="clearance added around the footprint")
+    inflate_m: float = Field(0.22, ge=0, description="echo growth for the navigation function")
+    navfn_cell_m: float = Field(0.1, gt=0)
+    replan_s: float = Field(1.0, gt=0, description="navigation function refresh period")
+    handover_m: float = Field(0.8, gt=0, description="posture controller takes over within")
+    table_cell_m: float = Field(0.025, gt=0, description="resolution of the clearance table")
+    w_progress: float = 1.0
+    w_clearance: float = 0.2
+    w_reference: float = 0.3
+    w_speed: float = 0.05
+
+
+@dataclass(frozen=True)
+class DWAChoice:
+    v: float
+    omega: float
+    admissible: int  # how many sampled arcs were free
+    clearance_m: float  # of the chosen arc
+    reference_used: bool  # the posture controller's command was taken as is
+
+
+class DynamicWindow:
+    """Chooses (v, omega) among sampled arcs; see the module docstring."""
+
+    def __init__(
+        self,
+        cfg: DWAConfig,
+        extent: tuple[float, float, float, float],
+        footprint_m: tuple[float, float],
+        axle_offset_m: float,
+    ):
+        self.cfg = cfg
+        self.navfn = NavigationFunction(extent, cfg.navfn_cell_m)
+        self._hx = 0.5 * footprint_m[0] + cfg.margin_m
+        self._hy = 0.5 * footprint_m[1] + cfg.margin_m
+        self._hx0, self._hy0 = 0.5 * footprint_m[0], 0.5 * footprint_m[1]
+        self._d = axle_offset_m
+        v = np.union1d(np.linspace(cfg.v_min_m_s, cfg.v_max_m_s, cfg.n_v), [0.0])  # + turn in place
+        w = np.linspace(-cfg.omega_max_rad_s, cfg.omega_max_rad_s, cfg.n_omega)
+        self._v, self._w = (a.ravel() for a in np.meshgrid(v, w, indexing="ij"))
+        self._tk = np.linspace(cfg.horizon_s / cfg.n_t, cfg.horizon_s, cfg.n_t)
+        self._plan_t = -np.inf
+        self._plan_goal: np.ndarray | None = None
+        self.reach_m = (
+            max(abs(cfg.v_min_m_s), cfg.v_max_m_s) * cfg.horizon_s
+            + math.hypot(self._hx, self._hy)
+            + axle_offset_m
+        )
+        # Every arc starts at the robot, so in the robot's frame the arcs never change: their
+        # clearance to a point depends only on where the point is. Tabulate it once.
+        self._ends = self._rollout(np.zeros(3), self._v, self._w)[:, -1, :2]
+        self._table, self._table_half = _clearance_table(
+            self._hx,
+            self._hy,
+            axle_offset_m,
+            self.reach_m,
+            cfg.table_cell_m,
+            tuple(self._v),
+            tuple(self._w),
+            tuple(self._tk),
+        )
+
+    # ---------------------------------------------------------------------------------------
+    def maybe_replan(
+        self, memory_points: np.ndarray, goal_xy: np.ndarray, pose: np.ndarray, t: float
+    ) -> None:
+        """Refresh the navigation function every ``replan_s`` or when the goal moves."""
+        moved = self._plan_goal is None or np.hypot(*(goal_xy - self._plan_goal)) > 1e-6
+        if moved or t - self._plan_t >= self.cfg.replan_s:
+            blocked = blocked_cells(memory_points, self.navfn, self.cfg.inflate_m)
+            self.navfn.plan(blocked, goal_xy, pose[:2])
+            self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
+
+    def _rollout(
+        self, pose: np.ndarray, v: np.ndarray, w: np.ndarray, hold_s: float | None = None
+    ) -> np.ndarray:
+        """Base-point poses (S, K, 3) along each arc held for the horizon (or ``hold_s``)."""
+        th0 = pose[2]
+        tk = (
+            self._tk if hold_s is None else np.linspace(hold_s / self.cfg.n_t, hold_s, self.cfg.n_t)
+        )
+        t = tk[None, :]
+        vv, ww = v[:, None], w[:, None]
+        th = th0 + ww * t
+        small = np.abs(ww) < 1e-9
+        safe_w = np.where(small, 1.0, ww)
+        ax0 = pose[0] + self._d * math.cos(th0)
+        ay0 = pose[1] + self._d * math.sin(th0)
+        dx = np.where(small, vv * t * np.cos(th0), vv / safe_w * (np.sin(th) - math.sin(th0)))
+        dy = np.where(small, vv * t * np.sin(th0), -vv / safe_w * (np.cos(th) - math.cos(th0)))
+        out = np.empty(th.shape + (3,))
+        out[..., 0] = ax0 + dx - self._d * np.cos(th)
+        out[..., 1] = ay0 + dy - self._d * np.sin(th)
+        out[..., 2] = th
+        return out
+
+    def _table_clearance(self, pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Clearance (S,) of every sampled arc from the points, by table look-up."""
+        n_s = self._table.shape[0]
+        if len(pts) == 0:
+            return np.full(n_s, np.inf)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
+        u, w = c * dx + s * dy, -s * dx + c * dy
+        cell = self.cfg.table_cell_m
+        n = self._table.shape[1]
+        i = np.floor((u + self._table_half) / cell).astype(np.intp)
+        j = np.floor((w + self._table_half) / cell).astype(np.intp)
+        inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+        if not inside.any():
+            return np.full(n_s, np.inf)
+        flat = self._table.reshape(n_s, -1)[:, i[inside] * n + j[inside]]
+        return flat.min(axis=1)
+
+    def _clearance(self, poses: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Smallest box distance (S,) between the footprint along each arc and the points;
+        negative means a point is inside the footprint grown by the margin."""
+        if len(pts) == 0:
+            return np.full(poses.shape[0], np.inf)
+        c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+        dx = pts[None, None, :, 0] - poses[..., 0, None]
+        dy = pts[None, None, :, 1] - poses[..., 1, None]
+        u = np.abs(c * dx + s * dy) - self._hx
+        w = np.abs(-s * dx + c * dy) - self._hy
+        gap = np.where(
+            (u > 0) & (w > 0), np.hypot(np.maximum(u, 0), np.maximum(w, 0)), np.maximum(u, w)
+        )
+        return gap.min(axis=(1, 2))
+
+    def choose(
+        self,
+        pose: np.ndarray,
+        points: np.ndarray,
+        reference: tuple[float, float],
+        goal_distance: float,
+        reference_path: np.ndarray | None = None,
+    ) -> DWAChoice:
+        """Best (v, omega) for the base pose, the nearby echo points (N, 2) and the posture
+        controller's command ``reference`` (with the path (K, 3) it would follow, if known);
+        call ``maybe_replan`` before."""
+        cfg = self.cfg
+        pts = _outside_footprint(pose, points, self._hx0, self._hy0)
+        v_ref, w_ref = reference
+        now = float(self._clearance(np.asarray(pose, dtype=float)[None, None, :], pts)[0])
+        if goal_distance < cfg.handover_m:
+            if reference_path is None or len(reference_path) == 0:
+                reference_path = self._rollout(pose, np.array([v_ref]), np.array([w_ref]))[0]
+            ref_clear = float(self._clearance(reference_path[None], pts)[0])
+            # Close to the goal the robot is slow: the margin may shrink to 1 cm.
+            if ref_clear > 0.01 - cfg.margin_m or (now <= 0.0 and ref_clear >= now - 1e-3):
+                return DWAChoice(v_ref, w_ref, -1, ref_clear, True)
+        clear = self._table_clearance(pose, pts)
+        # Inside the margin already (an echo smear, or parked close to a wall): moves that do
+        # not get closer are allowed, or the robot could never leave.
+        ok = (clear > 0.0) | ((now <= 0.0) & (clear >= now - 1e-3))
+        if not ok.any():
+            # Nothing is free: take the arc that gets furthest from the echoes.
+            i = int(np.argmax(clear))
+            return DWAChoice(float(self._v[i]), float(self._w[i]), 0, float(clear[i]), False)
+        c_now = float(self.navfn.value(pose[None, :2])[0])
+        c_end = self.navfn.value(_arc_ends(pose, self._ends))
+        span = cfg.v_max_m_s * cfg.horizon_s
+        progress = np.clip((c_now - c_end) / span, -1.0, 1.0)
+        ref_term = -(
+            ((self._v - v_ref) / cfg.v_max_m_s) ** 2
+            + ((self._w - w_ref) / cfg.omega_max_rad_s) ** 2
+        )
+        score = (
+            cfg.w_progress * progress
+            + cfg.w_clearance * np.minimum(clear, 0.5) / 0.5
+            + cfg.w_reference * ref_term
+            + cfg.w_speed * self._v / cfg.v_max_m_s
+        )
+        score = np.where(ok, score, -np.inf)
+        i = int(np.argmax(score))
+        return DWAChoice(
+            float(self._v[i]), float(self._w[i]), int(ok.sum()), float(clear[i]), False
+        )
+
+
+@lru_cache(maxsize=8)
+def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, float]:
+    """For each arc (v, w) held over the times tk from the base pose (0, 0, 0): the smallest
+    box distance between the grown footprint and a point, on a grid of robot-frame points
+    [-reach, reach]^2 (S, n, n) [m], float32. Pure, so cached per geometry."""
+    n = math.ceil(2 * reach / cell)
+    half = 0.5 * n * cell
+    centres = -half + (np.arange(n) + 0.5) * cell
+    pu, pw = np.meshgrid(centres, centres, indexing="ij")
+    pu, pw = pu.ravel(), pw.ravel()
+    v, w, t = np.asarray(v)[:, None], np.asarray(w)[:, None], np.asarray(tk)[None, :]
+    th = w * t
+    small = np.abs(w) < 1e-9
+    sw = np.where(small, 1.0, w)
+    ax = axle + np.where(small, v * t, v / sw * np.sin(th))
+    ay = np.where(small, 0.0, -v / sw * (np.cos(th) - 1.0))
+    bx, by = ax - axle * np.cos(th), ay - axle * np.sin(th)
+    table = np.full((len(v), n * n), np.inf, dtype=np.float32)
+    for k in range(th.shape[1]):
+        c, s = np.cos(th[:, k])[:, None], np.sin(th[:, k])[:, None]
+        dx, dy = pu[None, :] - bx[:, k, None], pw[None, :] - by[:, k, None]
+        u = np.abs(c * dx + s * dy) - hx
+        q = np.abs(-s * dx + c * dy) - hy
+        gap = np.where((u > 0) & (q > 0), np.hypot(u, q), np.maximum(u, q))
+        np.minimum(table, gap.astype(np.float32), out=table)
+    return table.reshape(len(v), n, n), half
+
+
+def _arc_ends(pose: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Arc end points (S, 2) given in the robot frame, in the pose's frame."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.column_stack(
+        [pose[0] + c * ends[:, 0] - s * ends[:, 1], pose[1] + s * ends[:, 0] + c * ends[:, 1]]
+    )
+
+
+def _outside_footprint(pose: np.ndarray, pts: np.ndarray, hx: float, hy: float) -> np.ndarray:
+    """Drop echo points that lie inside the robot's own footprint now: they are arc smear (a
+    real obstacle cannot be there), and keeping them would block every move."""
+    if len(pts) == 0:
+        return pts
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
+    inside = (np.abs(c * dx + s * dy) <= hx) & (np.abs(-s * dx + c * dy) <= hy)
+    return pts[~inside]

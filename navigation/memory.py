@@ -1,0 +1,90 @@
+"""Short-term memory of sonar echoes, registered by the pose estimate.
+
+The ring is sparse (16 cones) and reaches only 1 m, so what the robot saw a few seconds ago
+matters for avoidance. Each echo says "something lies on this arc" (the whole +/-15 deg cone at
+the measured range); the arc is sampled at a few bearings and the cells it touches are stamped
+with the time. Obstacles are the cells stamped within the last ``horizon_s``. Nothing is ever
+cleared by a missing echo, because a smooth surface seen at more than 45 deg incidence gives no
+echo although it is there.
+
+The grid lives in the frame of the poses it is given (the room frame F0 for the pipeline).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class EchoMemory:
+    """Time-stamped echo cells on a fixed grid covering ``extent`` [xmin, xmax, ymin, ymax]."""
+
+    def __init__(
+        self,
+        extent: tuple[float, float, float, float],
+        sonar_xy: np.ndarray,
+        sonar_yaw: np.ndarray,
+        cell_m: float = 0.05,
+        horizon_s: float = 30.0,
+        arc_half_angle_deg: float = 12.0,
+        arc_samples: int = 5,
+    ):
+        xmin, xmax, ymin, ymax = extent
+        self.origin = np.array([xmin, ymin], dtype=float)
+        self.cell = cell_m
+        self.shape = (math.ceil((ymax - ymin) / cell_m) + 1, math.ceil((xmax - xmin) / cell_m) + 1)
+        self.stamp = np.full(self.shape, -np.inf)  # [row = y, col = x], last echo time [s]
+        self.horizon_s = horizon_s
+        self._sonar_xy = np.asarray(sonar_xy, dtype=float)
+        self._sonar_yaw = np.asarray(sonar_yaw, dtype=float)
+        half = math.radians(arc_half_angle_deg)
+        self._arc = np.linspace(-half, half, arc_samples) if arc_samples > 1 else np.zeros(1)
+
+    def clear(self) -> None:
+        self.stamp.fill(-np.inf)
+
+    def echo_points(self, pose: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+        """Arc samples (M, 2) of the finite readings, in the pose frame."""
+        hit = np.isfinite(ranges)
+        if not hit.any():
+            return np.zeros((0, 2))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        sx = pose[0] + c * self._sonar_xy[hit, 0] - s * self._sonar_xy[hit, 1]
+        sy = pose[1] + s * self._sonar_xy[hit, 0] + c * self._sonar_xy[hit, 1]
+        ang = (pose[2] + self._sonar_yaw[hit])[:, None] + self._arc[None, :]
+        r = ranges[hit][:, None]
+        return np.column_stack(
+            [(sx[:, None] + r * np.cos(ang)).ravel(), (sy[:, None] + r * np.sin(ang)).ravel()]
+        )
+
+    def add(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> None:
+        """Stamp the cells under the echo arcs of one reading taken at ``pose`` at time ``t``."""
+        pts = self.echo_points(pose, ranges)
+        if len(pts) == 0:
+            return
+        ij = np.floor((pts - self.origin) / self.cell).astype(np.int64)
+        ok = (
+            (ij[:, 0] >= 0)
+            & (ij[:, 0] < self.shape[1])
+            & (ij[:, 1] >= 0)
+            & (ij[:, 1] < self.shape[0])
+        )
+        self.stamp[ij[ok, 1], ij[ok, 0]] = t
+
+    def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
+        """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon."""
+        lo = np.floor((xy - radius - self.origin) / self.cell).astype(int)
+        hi = np.floor((xy + radius - self.origin) / self.cell).astype(int) + 1
+        c0, r0 = max(lo[0], 0), max(lo[1], 0)
+        c1, r1 = min(hi[0], self.shape[1]), min(hi[1], self.shape[0])
+        if c0 >= c1 or r0 >= r1:
+            return np.zeros((0, 2))
+        rows, cols = np.nonzero(self.stamp[r0:r1, c0:c1] >= t - self.horizon_s)
+        pts = self.origin + (np.column_stack([cols + c0, rows + r0]) + 0.5) * self.cell
+        d2 = np.sum((pts - xy) ** 2, axis=1)
+        return pts[d2 <= radius * radius]
+
+    def occupied(self, t: float) -> np.ndarray:
+        """Boolean grid [row = y, col = x] of the cells stamped within the horizon."""
+        return self.stamp >= t - self.horizon_s

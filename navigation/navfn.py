@@ -1,0 +1,100 @@
+"""A navigation function: cost-to-go to a goal over the remembered obstacles (Dijkstra).
+
+The local planner follows this field downhill, which is what keeps it out of the local minima
+of purely reactive avoidance (a goal behind a door leaf, a U of chairs). Unknown space counts
+as free; remembered echo cells are inflated by about half the robot's width. The grid graph
+(8-connected, edge length in metres) is built once; each plan only reweights it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+_BLOCKED_COST = 1e6  # cost of entering a blocked cell: finite, so the field is defined there
+
+
+class NavigationFunction:
+    """Cost-to-go [m] on a grid of ``cell_m`` covering ``extent`` (same frame as the poses)."""
+
+    def __init__(self, extent: tuple[float, float, float, float], cell_m: float = 0.1):
+        xmin, xmax, ymin, ymax = extent
+        self.origin = np.array([xmin, ymin], dtype=float)
+        self.cell = cell_m
+        self.shape = (math.ceil((ymax - ymin) / cell_m), math.ceil((xmax - xmin) / cell_m))
+        rows, cols = self.shape
+        idx = np.arange(rows * cols).reshape(rows, cols)
+        src, dst, length = [], [], []
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a, b = _neighbour_pairs(idx, dr, dc)
+            src.append(a)
+            dst.append(b)
+            length.append(np.full(a.size, cell_m * math.hypot(dr, dc)))
+        self._src = np.concatenate(src + dst)  # both directions
+        self._dst = np.concatenate(dst + src)
+        self._len = np.concatenate(length + length)
+        self._n = rows * cols
+        self.cost = np.zeros(self.shape)
+        self.goal: np.ndarray | None = None
+
+    def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
+        c, r = np.floor((np.asarray(xy, dtype=float) - self.origin) / self.cell).astype(int)
+        return int(np.clip(r, 0, self.shape[0] - 1)), int(np.clip(c, 0, self.shape[1] - 1))
+
+    def plan(self, blocked: np.ndarray, goal_xy: np.ndarray, robot_xy: np.ndarray) -> None:
+        """Recompute the field towards ``goal_xy`` with ``blocked`` cells (shape ``self.shape``).
+
+        The robot's and the goal's own cells are treated as free so that the field is finite
+        around them even when an echo smear reaches them.
+        """
+        blocked = blocked.copy()
+        for xy in (goal_xy, robot_xy):
+            r, c = self.cell_of(xy)
+            blocked[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2] = False
+        flat = blocked.ravel()
+        weight = self._len * np.where(flat[self._src] | flat[self._dst], _BLOCKED_COST, 1.0)
+        graph = csr_matrix((weight, (self._dst, self._src)), shape=(self._n, self._n))
+        r, c = self.cell_of(goal_xy)
+        dist = dijkstra(graph, directed=True, indices=r * self.shape[1] + c)
+        self.cost = dist.reshape(self.shape)
+        self.goal = np.asarray(goal_xy, dtype=float).copy()
+
+    def value(self, xy: np.ndarray) -> np.ndarray:
+        """Cost-to-go at points (N, 2), bilinear between cell centres [m]."""
+        xy = np.atleast_2d(xy)
+        f = (xy - self.origin) / self.cell - 0.5
+        c0 = np.clip(np.floor(f[:, 0]).astype(int), 0, self.shape[1] - 2)
+        r0 = np.clip(np.floor(f[:, 1]).astype(int), 0, self.shape[0] - 2)
+        tx = np.clip(f[:, 0] - c0, 0.0, 1.0)
+        ty = np.clip(f[:, 1] - r0, 0.0, 1.0)
+        k = self.cost
+        top = k[r0, c0] * (1 - tx) + k[r0, c0 + 1] * tx
+        bottom = k[r0 + 1, c0] * (1 - tx) + k[r0 + 1, c0 + 1] * tx
+        return top * (1 - ty) + bottom * ty
+
+
+def _neighbour_pairs(idx: np.ndarray, dr: int, dc: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices of every cell and of its neighbour at offset (dr, dc), where both exist."""
+    rows, cols = idx.shape
+    r = np.arange(max(0, -dr), rows - max(0, dr))
+    c = np.arange(max(0, -dc), cols - max(0, dc))
+    return idx[np.ix_(r, c)].ravel(), idx[np.ix_(r + dr, c + dc)].ravel()
+
+
+def blocked_cells(points: np.ndarray, target: NavigationFunction, radius_m: float) -> np.ndarray:
+    """Cells of ``target`` that hold one of ``points`` (N, 2), grown by ``radius_m``."""
+    rows, cols = target.shape
+    grid = np.zeros((rows, cols), dtype=np.uint8)
+    if len(points):
+        ij = np.floor((points - target.origin) / target.cell).astype(int)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
+        grid[ij[ok, 1], ij[ok, 0]] = 1
+    k = max(0, round(radius_m / target.cell))
+    if k:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+        grid = cv2.dilate(grid, kernel)
+    return grid > 0

@@ -1,0 +1,387 @@
+"""The navigator: runs a mission step by step with a pose estimate and the sonar ranges.
+
+Each control period it takes (pose, ranges, t) and returns wheel speeds, the twist they come
+from, and the events of the period (goal reached, goal timed out, stuck, escaped, door passed,
+corner, mission complete). It does not know where the pose comes from: the simulator's true
+pose, odometry or a filter all work. Everything is in the frame of that pose (F0 for the
+pipeline): goal postures, doorway openings and the memory's extent.
+
+Obstacle avoidance during goal steps is chosen by ``NavigationConfig.avoider``:
+``none`` (the posture controller alone), ``braitenberg`` (eq. 2.3 added to its wheel speeds)
+or ``dwa`` (``navigation.dwa``). Any of them can get stuck; a step that makes no progress for
+``stuck_s`` triggers an escape (back off if the rear is clear, turn towards the freer side),
+at most ``max_escapes`` times before the goal is given up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from navigation.behaviours import DoorPass, Output, ScanTurn, WallFollow
+from navigation.braitenberg import Braitenberg, BraitenbergConfig
+from navigation.dwa import DWAConfig, DynamicWindow
+from navigation.kinematics import saturate_wheels, wheel_command
+from navigation.memory import EchoMemory
+from navigation.posture import PostureConfig, PostureController
+from sim.robot import RobotSpec
+
+
+class NavigationConfig(BaseModel):
+    """How the navigator avoids obstacles, gets unstuck and passes doors."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    avoider: Literal["dwa", "braitenberg", "none"] = "dwa"
+    braitenberg: BraitenbergConfig = BraitenbergConfig()
+    dwa: DWAConfig = DWAConfig()
+    dwa_every_steps: int = Field(2, ge=1, description="DWA decision period in control steps")
+    memory_horizon_s: float = Field(30.0, gt=0, description="how long an echo is remembered")
+    memory_cell_m: float = Field(0.05, gt=0)
+    memory_arc_half_angle_deg: float = Field(
+        12.0, ge=0, le=15.0, description="bearing spread of the arc each echo stamps"
+    )
+    goal_timeout_s: float = Field(120.0, gt=0)
+    stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
+    stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
+    max_escapes: int = Field(4, ge=0)
+    door_staging_m: float = Field(1.2, gt=0, description="staging pose distance from a doorway")
+    door_speed_m_s: float = Field(0.25, gt=0)
+    door_timeout_s: float = Field(90.0, gt=0)
+    wall_follow_speed_m_s: float = Field(0.25, gt=0)
+
+
+@dataclass(frozen=True)
+class Doorway:
+    """A doorway in the navigator's frame: the two ends of the opening and the wall depth."""
+
+    name: str
+    opening: np.ndarray  # (2, 2)
+    depth: float
+
+
+@dataclass
+class StepOutcome:
+    """How one mission step ended."""
+
+    name: str
+    kind: str  # goal | door | scan | wall_follow
+    status: str = "pending"  # pending | active | reached | timeout | failed
+    t_start: float = math.nan
+    t_end: float = math.nan
+    final_distance_m: float = math.nan
+    final_heading_error_deg: float = math.nan
+    escapes: int = 0
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    kind: str
+    text: str
+    level: str = "INFO"
+
+
+@dataclass
+class NavCommand:
+    wheels: np.ndarray  # [left, right] rad/s
+    v: float
+    omega: float
+    goal_distance: float
+    mode: str
+    events: list[Event] = field(default_factory=list)
+
+
+@dataclass
+class Task:
+    kind: str
+    name: str
+    pose: np.ndarray | None = None  # goal posture
+    tol_m: float | None = None  # None: the posture controller's tolerance
+    tol_deg: float | None = None
+    timeout_s: float = 120.0
+    door: Doorway | None = None
+    scan_rad: float = 0.0
+    wall: tuple[str, float, float] | None = None  # side, distance, length
+
+
+class _Escape:
+    """Back off (if the rear is clear), then turn in place towards the freer side."""
+
+    def __init__(self, ranges: np.ndarray, back: bool):
+        left = np.nan_to_num(ranges[[0, 1, 2, 13, 14, 15]], posinf=1.5).sum()
+        right = np.nan_to_num(ranges[[5, 6, 7, 8, 9, 10]], posinf=1.5).sum()
+        self.turn = ScanTurn((math.pi / 2) * (1 if left >= right else -1), omega=0.8)
+        self.back_left = 1.0 if back else 0.0  # seconds of backing off
+
+    def update(self, pose, ranges, t, dt) -> Output:
+        if self.back_left > 0:
+            self.back_left -= dt
+            rear = np.min(ranges[9:15])
+            if rear > 0.35:
+                return Output(-0.15, 0.0)
+            self.back_left = 0.0
+        return self.turn.update(pose, ranges, t)
+
+
+class Navigator:
+    """Runs mission steps; see the module docstring."""
+
+    def __init__(
+        self,
+        tasks: list[Task],
+        robot: RobotSpec,
+        posture: PostureConfig,
+        cfg: NavigationConfig,
+        extent: tuple[float, float, float, float],
+        dt: float,
+        bootstrap: str | None = None,
+    ):
+        self.robot = robot
+        self.cfg = cfg
+        self.dt = dt
+        self.tasks = (
+            [Task("scan", "bootstrap_scan", scan_rad=2 * math.pi)] if bootstrap else []
+        ) + tasks
+        self.outcomes = [StepOutcome(t.name, t.kind) for t in self.tasks]
+        self.posture = PostureController(posture, robot.axle_offset_m)
+        self.memory = EchoMemory(
+            extent,
+            robot.sonar_xy,
+            robot.sonar_yaw,
+            cfg.memory_cell_m,
+            cfg.memory_horizon_s,
+            cfg.memory_arc_half_angle_deg,
+        )
+        self.braitenberg = Braitenberg(cfg.braitenberg, robot.n_sonars)
+        self.dwa = (
+            DynamicWindow(cfg.dwa, extent, robot.footprint_m, robot.axle_offset_m)
+            if cfg.avoider == "dwa"
+            else None
+        )
+        self.index = -1
+        self._k = 0
+        self._behaviour = None
+        self._escape: _Escape | None = None
+        self._held: tuple[float, float] | None = None
+        self._best_progress = math.inf
+        self._progress_t = 0.0
+
+    # ---------------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.tasks)
+
+    @property
+    def current(self) -> Task | None:
+        return self.tasks[self.index] if 0 <= self.index < len(self.tasks) else None
+
+    def current_goal(self) -> tuple[str, np.ndarray] | None:
+        """Name and posture the robot is heading for now (a goal, or a door's staging pose)."""
+        task = self.current
+        if task is None:
+            return None
+        if task.kind == "goal":
+            return task.name, task.pose
+        if task.kind == "door" and isinstance(self._behaviour, DoorPass):
+            return f"{task.name} (staging)", self._behaviour.staging
+        return None
+
+    def _start(self, t: float, pose: np.ndarray, ranges: np.ndarray, events: list[Event]) -> None:
+        self.index += 1
+        self._escape = None
+        self._behaviour = None
+        self._held = None
+        if self.done:
+            n_ok = sum(o.status == "reached" for o in self.outcomes)
+            events.append(
+                Event(
+                    t, "mission_complete", f"mission complete: {n_ok}/{len(self.tasks)} steps done"
+                )
+            )
+            return
+        task, out = self.tasks[self.index], self.outcomes[self.index]
+        out.status, out.t_start = "active", t
+        self._best_progress, self._progress_t = math.inf, t
+        if task.kind == "goal":
+            self.posture.set_goal(task.pose, task.tol_m, task.tol_deg)
+        elif task.kind == "door":
+            self._behaviour = DoorPass(
+                task.door.opening,
+                task.door.depth,
+                pose,
+                self.cfg.door_staging_m,
+                speed=self.cfg.door_speed_m_s,
+            )
+            self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)
+        elif task.kind == "scan":
+            self._behaviour = ScanTurn(task.scan_rad)
+        elif task.kind == "wall_follow":
+            side, dist, length = task.wall
+            self._behaviour = WallFollow(
+                side, dist, length, self.robot.sonar_xy, self.cfg.wall_follow_speed_m_s
+            )
+        events.append(
+            Event(
+                t,
+                "step_start",
+                f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}'",
+            )
+        )
+
+    def _finish(
+        self, t: float, status: str, text: str, events: list[Event], level: str = "INFO"
+    ) -> None:
+        out = self.outcomes[self.index]
+        out.status, out.t_end = status, t
+        kind = {"reached": "goal_reached", "timeout": "goal_timeout", "failed": "goal_failed"}
+        events.append(
+            Event(
+                t,
+                kind[status] if self.current.kind == "goal" else f"{self.current.kind}_{status}",
+                text,
+                level,
+            )
+        )
+
+    # ---------------------------------------------------------------------------------------
+    def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> NavCommand:
+        self._k += 1
+        self.memory.add(pose, ranges, t)
+        events: list[Event] = []
+        if self.index < 0:
+            self._start(t, pose, ranges, events)
+        while not self.done:
+            cmd = self._step(pose, ranges, t, events)
+            if cmd is not None:
+                cmd.events = events
+                return cmd
+            self._start(t, pose, ranges, events)
+        return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events)
+
+    def _step(self, pose, ranges, t, events) -> NavCommand | None:
+        task, out = self.current, self.outcomes[self.index]
+        timeout = task.timeout_s
+        if t - out.t_start > timeout:
+            self._finish(
+                t,
+                "timeout",
+                f"{task.kind} '{task.name}' timed out after {timeout:.0f} s",
+                events,
+                "WARN",
+            )
+            return None
+        if self._escape is not None:
+            o = self._escape.update(pose, ranges, t, self.dt)
+            if not o.done:
+                return self._command(o.v, o.omega, math.nan, "escape")
+            self._escape = None
+            events.append(Event(t, "escaped", "escape manoeuvre done, resuming"))
+            self._best_progress, self._progress_t = math.inf, t
+        if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):
+            return self._goto(pose, ranges, t, events)
+        if task.kind == "door":
+            o = self._behaviour.cross(pose, ranges)
+            if o.done:
+                out.status, out.t_end = "reached", t
+                events.append(Event(t, "door_passed", f"doorway '{task.name}' crossed"))
+                return None
+            return self._command(o.v, o.omega, math.nan, "door")
+        o = self._behaviour.update(pose, ranges, t)
+        for kind, text in o.events:
+            events.append(Event(t, kind, text))
+        if o.done:
+            out.status, out.t_end = "reached", t
+            return None
+        return self._command(o.v, o.omega, math.nan, task.kind)
+
+    def _goto(self, pose, ranges, t, events) -> NavCommand | None:
+        task, out = self.current, self.outcomes[self.index]
+        ref = self.posture(pose)
+        out.final_distance_m = ref.rho
+        out.final_heading_error_deg = math.degrees(ref.heading_error)
+        if ref.reached:
+            if task.kind == "door":
+                self._behaviour.phase = "cross"
+                events.append(Event(t, "door_staged", f"aligned in front of '{task.name}'"))
+                return self._step(pose, ranges, t, events)
+            self._finish(
+                t,
+                "reached",
+                f"goal '{task.name}' reached after "
+                f"{t - out.t_start:.1f} s (error {100 * ref.rho:.1f} cm, "
+                f"{abs(out.final_heading_error_deg):.1f} deg)",
+                events,
+            )
+            return None
+        avoider = self.cfg.avoider
+        if avoider == "dwa":
+            goal_xy = self.posture.goal[:2]
+            if self._k % self.cfg.dwa_every_steps == 0 or self._held is None:
+                pts = self.memory.points_near(pose[:2], self.dwa.reach_m, t)
+                self.dwa.maybe_replan(self.memory_points(t), goal_xy, pose, t)
+                path = (
+                    self.posture.predict(pose, self.cfg.dwa.horizon_s)
+                    if ref.rho < self.cfg.dwa.handover_m
+                    else None
+                )
+                choice = self.dwa.choose(pose, pts, (ref.v, ref.omega), ref.rho, path)
+                self._held = (choice.v, choice.omega)
+            progress = float(self.dwa.navfn.value(pose[None, :2])[0])
+            cmd = self._command(*self._held, ref.rho, "dwa")
+            progress += 0.25 * abs(ref.heading_error)
+        elif avoider == "braitenberg":
+            wheels = wheel_command(ref.v, ref.omega, self.robot) + self.braitenberg(ranges)
+            wheels = saturate_wheels(wheels, self.robot.max_wheel_speed_rad_s)
+            progress = ref.rho + 0.25 * abs(ref.heading_error)
+            cmd = NavCommand(wheels, ref.v, ref.omega, ref.rho, "braitenberg")
+        else:
+            progress = ref.rho + 0.25 * abs(ref.heading_error)
+            cmd = self._command(ref.v, ref.omega, ref.rho, "posture")
+        if self._check_stuck(progress, ranges, t, events):
+            return None
+        return cmd
+
+    def memory_points(self, t: float) -> np.ndarray:
+        occ = self.memory.occupied(t)
+        rows, cols = np.nonzero(occ)
+        return self.memory.origin + (np.column_stack([cols, rows]) + 0.5) * self.memory.cell
+
+    def _check_stuck(self, progress: float, ranges, t: float, events) -> bool:
+        """Watch the progress measure; start an escape when it stalls. True = step given up."""
+        needed = min(self.cfg.stuck_progress_m, 0.5 * self._best_progress)
+        if progress < self._best_progress - needed:
+            self._best_progress, self._progress_t = progress, t
+            return False
+        if t - self._progress_t < self.cfg.stuck_s:
+            return False
+        out = self.outcomes[self.index]
+        if out.escapes >= self.cfg.max_escapes:
+            self._finish(
+                t,
+                "failed",
+                f"'{self.current.name}' given up: stuck after {out.escapes} escapes",
+                events,
+                "WARN",
+            )
+            return True
+        out.escapes += 1
+        events.append(
+            Event(
+                t,
+                "stuck",
+                f"no progress for {self.cfg.stuck_s:.0f} s on "
+                f"'{self.current.name}': escape {out.escapes}",
+                "WARN",
+            )
+        )
+        self._escape = _Escape(ranges, back=True)
+        self._progress_t = t
+        return False
+
+    def _command(self, v: float, omega: float, goal_distance: float, mode: str) -> NavCommand:
+        return NavCommand(wheel_command(v, omega, self.robot), v, omega, goal_distance, mode)

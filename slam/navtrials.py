@@ -1,0 +1,117 @@
+"""Navigation trials: random start/goal pairs in a room, each driven by the navigator.
+
+Used to compare avoiders (``benchmarks/nav_trials.py`` for the full 100-trial table, the tests
+for a small seeded version). Starts and goals are drawn uniformly in a named room, with a
+uniform heading, and kept only if the robot's footprint there is at least ``clearance_m`` from
+every body the sonars see or the robot hits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from navigation.navigator import Task
+from sim import geometry as geo
+from sim.compiled import CompiledScene
+from sim.render import rasterize
+from slam import pipeline
+from slam.config import RunConfig
+
+_RES = 0.02
+
+
+@dataclass(frozen=True)
+class Trial:
+    start_world: np.ndarray
+    goal_f0: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    reached: bool
+    collisions: int
+    time_s: float
+    path_m: float
+    escapes: int
+
+
+def _clearance_field(scene: CompiledScene) -> tuple[np.ndarray, tuple[float, float]]:
+    grid = rasterize(scene, _RES, "all")
+    dist = cv2.distanceTransform((~grid.data).astype(np.uint8), cv2.DIST_L2, 5) * _RES
+    return dist, grid.origin
+
+
+def _footprint_clearance(pose, robot, dist, origin) -> float:
+    hx, hy = 0.5 * robot.footprint_m[0], 0.5 * robot.footprint_m[1]
+    u = np.linspace(-hx, hx, 27)
+    w = np.linspace(-hy, hy, 21)
+    border = np.vstack(
+        [
+            np.column_stack([u, np.full_like(u, -hy)]),
+            np.column_stack([u, np.full_like(u, hy)]),
+            np.column_stack([np.full_like(w, -hx), w]),
+            np.column_stack([np.full_like(w, hx), w]),
+        ]
+    )
+    pts = geo.transform_points(pose, border)
+    ij = np.floor((pts - np.asarray(origin)) / _RES).astype(int)
+    rows, cols = dist.shape
+    if np.any((ij[:, 0] < 0) | (ij[:, 0] >= cols) | (ij[:, 1] < 0) | (ij[:, 1] >= rows)):
+        return 0.0
+    return float(dist[ij[:, 1], ij[:, 0]].min())
+
+
+def draw_trials(
+    scene: CompiledScene,
+    robot,
+    n: int,
+    seed: int,
+    room: str = "main_room",
+    clearance_m: float = 0.5,
+    min_distance_m: float = 1.0,
+) -> list[Trial]:
+    """``n`` seeded start/goal pairs in ``room``, both clear by ``clearance_m``."""
+    rect = next(r.rect for r in scene.scene.rooms if r.name == room)
+    dist, origin = _clearance_field(scene)
+    rng = np.random.default_rng(seed)
+
+    def draw() -> np.ndarray:
+        while True:
+            p = np.array(
+                [
+                    rng.uniform(rect[0], rect[1]),
+                    rng.uniform(rect[2], rect[3]),
+                    rng.uniform(-math.pi, math.pi),
+                ]
+            )
+            if _footprint_clearance(p, robot, dist, origin) >= clearance_m:
+                return p
+
+    trials = []
+    while len(trials) < n:
+        start, goal = draw(), draw()
+        if math.dist(start[:2], goal[:2]) >= min_distance_m:
+            trials.append(Trial(start, scene.world_to_f0(goal)))
+    return trials
+
+
+def run_trial(
+    cfg: RunConfig, scene: CompiledScene, trial: Trial, timeout_s: float = 120.0, seed: int = 0
+) -> TrialResult:
+    """Drive from the trial's start to its goal with ``cfg``'s navigator (true pose)."""
+    task = Task("goal", "goal", pose=trial.goal_f0, timeout_s=timeout_s)
+    prepared = pipeline.Prepared(scene, [task], None, trial.start_world)
+    cfg = cfg.model_copy(update={"seed": seed, "duration_s": timeout_s + 1.0})
+    result = pipeline.run(cfg, prepared=prepared)
+    outcome = result.outcomes[0]
+    return TrialResult(
+        reached=outcome.status == "reached" and result.collisions == 0,
+        collisions=result.collisions,
+        time_s=float(result.t[-1]),
+        path_m=result.path_length_m,
+        escapes=outcome.escapes,
+    )
