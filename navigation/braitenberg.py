@@ -20,12 +20,13 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 STOCK_LEFT = (-0.2, -0.4, -0.6, -0.8, -1.0, -1.2, -1.4, -1.6) + (0.0,) * 8
 STOCK_RIGHT = (-1.6, -1.4, -1.2, -1.0, -0.8, -0.6, -0.4, -0.2) + (0.0,) * 8
 
-# Our default for the whole ring, in rad/s per unit activation. Sonars on the left (US1-US3,
-# US14-US16) slow the right wheel and speed up the left one, so the robot turns away; the two
-# front sonars (US4, US5) brake both wheels and turn; the rear ones push forwards, which matters
-# when the goal controller drives backwards.
-ALL16_LEFT = (1.0, 1.5, 2.0, -3.0, -5.0, -4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.5, 0.5)
-ALL16_RIGHT = (-2.0, -3.0, -4.0, -5.0, -3.0, 2.0, 1.5, 1.0, 0.5, 0.5, 1.0, 2.0, 3.0, 2.0, 1.0, -1.0)
+# Our default for the whole ring, in rad/s per unit activation. A front-half sonar (US1-US8)
+# turns the robot away from its echo: on the left (US1-US3) it speeds up the left wheel and
+# slows the right one; the two front sonars (US4, US5) also brake both wheels. A rear-half
+# sonar (US9-US16) pushes forwards and turns towards its own side, which swings the rear away
+# from the echo; this matters when the goal controller drives backwards.
+ALL16_LEFT = (1.0, 1.5, 2.0, -3.0, -5.0, -4.0, -3.0, -2.0, 1.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.5, 0.5)
+ALL16_RIGHT = (-2.0, -3.0, -4.0, -5.0, -3.0, 2.0, 1.5, 1.0, 0.5, 0.5, 1.0, 2.0, 3.0, 2.0, 1.0, 1.0)
 
 PRESETS = {
     "coppeliasim": {"left": STOCK_LEFT, "right": STOCK_RIGHT, "s_max_m": 0.5, "s_sat_m": 0.2},

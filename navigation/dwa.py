@@ -129,7 +129,7 @@ class DynamicWindow:
         ay0 = pose[1] + self._d * math.sin(th0)
         dx = np.where(small, vv * t * np.cos(th0), vv / safe_w * (np.sin(th) - math.sin(th0)))
         dy = np.where(small, vv * t * np.sin(th0), -vv / safe_w * (np.cos(th) - math.cos(th0)))
-        out = np.empty(th.shape + (3,))
+        out = np.empty((*th.shape, 3))
         out[..., 0] = ax0 + dx - self._d * np.cos(th)
         out[..., 1] = ay0 + dy - self._d * np.sin(th)
         out[..., 2] = th

@@ -115,3 +115,94 @@ def run_trial(
         path_m=result.path_length_m,
         escapes=outcome.escapes,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# python -m slam.navtrials: the avoider comparison table
+# --------------------------------------------------------------------------------------------
+
+AVOIDER_VARIANTS = {
+    "dwa": {"avoider": "dwa"},
+    "braitenberg": {"avoider": "braitenberg"},
+    "braitenberg-stock": {"avoider": "braitenberg", "braitenberg": {"preset": "coppeliasim"}},
+    "none": {"avoider": "none"},
+}
+
+
+def compare(
+    n: int, seed: int, variants: list[str], timeout_s: float = 120.0, clearance_m: float = 0.5
+) -> list[dict]:
+    """Run the same ``n`` trials for each avoider variant; one summary row per variant."""
+    base = RunConfig()
+    scene = pipeline.prepare(base).scene
+    trials = draw_trials(scene, base.robot, n, seed, clearance_m=clearance_m)
+    rows = []
+    for name in variants:
+        nav = base.navigation.model_validate(
+            {**base.navigation.model_dump(), **AVOIDER_VARIANTS[name]}
+        )
+        cfg = base.model_copy(update={"navigation": nav})
+        results = [run_trial(cfg, scene, tr, timeout_s, seed=i) for i, tr in enumerate(trials)]
+        ok = [r for r in results if r.reached]
+        rows.append(
+            {
+                "avoider": name,
+                "success": len(ok),
+                "trials": n,
+                "collisions": sum(r.collisions for r in results),
+                "runs_with_collision": sum(r.collisions > 0 for r in results),
+                "median_time_s": float(np.median([r.time_s for r in ok])) if ok else math.nan,
+                "median_path_m": float(np.median([r.path_m for r in ok])) if ok else math.nan,
+                "escapes": sum(r.escapes for r in results),
+            }
+        )
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = [
+        "| avoider | success | runs with a collision | collisions | median time [s] | "
+        "median path [m] | escapes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['avoider']} | {r['success']}/{r['trials']} "
+            f"({100 * r['success'] / r['trials']:.0f} %) | {r['runs_with_collision']} | "
+            f"{r['collisions']} | {r['median_time_s']:.1f} | {r['median_path_m']:.2f} | "
+            f"{r['escapes']} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m slam.navtrials",
+        description="Random start/goal trials in the advRob main room.",
+    )
+    p.add_argument("--trials", type=int, default=100, help="number of start/goal pairs")
+    p.add_argument("--seed", type=int, default=1, help="seed of the draw")
+    p.add_argument(
+        "--avoiders", nargs="+", default=list(AVOIDER_VARIANTS), choices=list(AVOIDER_VARIANTS)
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=0.5,
+        help="least distance of start and goal footprints to any body [m]",
+    )
+    args = p.parse_args(argv)
+    if args.trials <= 0:
+        p.error("--trials must be positive")
+    if not args.clearance >= 0:
+        p.error("--clearance must be >= 0")
+    print(
+        markdown_table(compare(args.trials, args.seed, args.avoiders, clearance_m=args.clearance))
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""Echo memory, navigation function and the dynamic window."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from navigation.dwa import DWAConfig, DynamicWindow
+from navigation.memory import EchoMemory
+from navigation.navfn import NavigationFunction, blocked_cells
+from navigation.posture import PostureConfig, PostureController
+
+
+def test_echo_points_lie_on_the_arc(robot):
+    mem = EchoMemory(
+        (0, 10, 0, 10), robot.sonar_xy, robot.sonar_yaw, arc_half_angle_deg=12, arc_samples=5
+    )
+    ranges = np.full(16, np.inf)
+    ranges[3] = 0.5  # US4, +10 deg
+    pose = np.array([5.0, 5.0, 0.3])
+    pts = mem.echo_points(pose, ranges)
+    sensor = (
+        pose[:2]
+        + np.array([[math.cos(0.3), -math.sin(0.3)], [math.sin(0.3), math.cos(0.3)]])
+        @ robot.sonar_xy[3]
+    )
+    assert len(pts) == 5
+    assert np.allclose(np.hypot(*(pts - sensor).T), 0.5)
+    bearings = np.degrees(np.arctan2(pts[:, 1] - sensor[1], pts[:, 0] - sensor[0]))
+    assert bearings == pytest.approx(math.degrees(0.3) + 10 + np.linspace(-12, 12, 5))
+    mem.add(pose, ranges, t=1.0)
+    assert len(mem.points_near(pose[:2], 1.0, t=2.0)) >= 3
+    assert len(mem.points_near(pose[:2], 1.0, t=1.0 + mem.horizon_s + 0.1)) == 0  # forgotten
+
+
+def test_navigation_function_goes_round_a_wall():
+    nf = NavigationFunction((0, 15, 0, 15), 0.1)
+    wall = np.array([[7.5, y] for y in np.arange(2, 13, 0.05)])
+    nf.plan(blocked_cells(wall, nf, 0.2), np.array([12.0, 7.5]), np.array([2.0, 7.5]))
+    around = 2 * math.hypot(5.5, 5.75)  # via the wall's end at y = 13.25
+    assert nf.value(np.array([[2.0, 7.5]]))[0] == pytest.approx(around, rel=0.05)
+    assert nf.value(np.array([[12.0, 7.5]]))[0] < 0.15
+
+
+def test_clearance_table_matches_the_exact_check():
+    d = DynamicWindow(DWAConfig(), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(4, 6, (300, 2))
+    pose = np.array([5.0, 5.0, 0.3])
+    table = d._table_clearance(pose, pts)
+    exact = d._clearance(d._rollout(pose, d._v, d._w), pts)
+    near = exact < 1.0
+    assert np.max(np.abs(table[near] - exact[near])) <= d.cfg.table_cell_m * math.sqrt(0.5) + 1e-6
+
+
+def test_never_chooses_an_arc_into_a_wall():
+    d = DynamicWindow(DWAConfig(), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
+    wall = np.array([[5.6, y] for y in np.arange(3.0, 7.0, 0.05)])  # 0.34 m ahead of the nose
+    pose = np.array([5.0, 5.0, 0.0])
+    d.maybe_replan(wall, np.array([8.0, 5.0]), pose, 0.0)
+    choice = d.choose(pose, wall, (0.5, 0.0), 3.0)
+    arc = d._rollout(pose, np.array([choice.v]), np.array([choice.omega]))
+    assert d._clearance(arc, wall)[0] > 0.0
+    assert choice.admissible > 0 and choice.v < 0.5
+
+
+def test_far_goal_behind_is_faced_not_reversed():
+    ctl = PostureController(PostureConfig(reverse_max_m=1.0), 0.0445)
+    ctl.set_goal(np.array([-3.0, 0.0, 0.0]))
+    out = ctl(np.array([0.0, 0.0, 0.0]))
+    assert out.direction == 1 and out.v == 0.0 and abs(out.omega) > 0  # turn in place first
+    ctl.set_goal(np.array([-0.5, 0.0, 0.0]))
+    assert ctl(np.array([0.0, 0.0, 0.0])).direction == -1  # close: back up as the book says
+
+
+def test_predicted_path_ends_at_the_goal():
+    ctl = PostureController(PostureConfig(), 0.0445)
+    ctl.set_goal(np.array([1.0, 0.5, 0.0]))
+    path = ctl.predict(np.array([0.0, 0.0, 0.0]), horizon_s=10.0, dt=0.02)
+    assert np.hypot(*(path[-1, :2] - [1.0, 0.5])) < 0.02
+    assert ctl(np.array([0.0, 0.0, 0.0])).v > 0  # predict() left the controller as it was

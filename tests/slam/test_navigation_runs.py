@@ -1,0 +1,114 @@
+"""The navigator driven through the pipeline with the true pose: avoidance, doors, stuck
+detection, behaviours (seeded, small scene)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from navigation.navigator import Task
+from slam import navtrials, pipeline
+from slam.config import RunConfig
+
+
+def _cfg(avoider="dwa", **nav):
+    cfg = RunConfig(scene="small_room")
+    navigation = cfg.navigation.model_validate(
+        {**cfg.navigation.model_dump(), "avoider": avoider, **nav}
+    )
+    return cfg.model_copy(update={"navigation": navigation})
+
+
+def _run(cfg, tasks, start_world, duration=120.0):
+    prepared = pipeline.prepare(cfg)
+    prepared = pipeline.Prepared(prepared.scene, tasks, None, np.asarray(start_world, float))
+    return pipeline.run(cfg.model_copy(update={"duration_s": duration}), prepared=prepared)
+
+
+def _goal(name, cfg):
+    scene = pipeline.prepare(cfg).scene
+    return Task("goal", name, pose=scene.scene.goal(name).as_array(), timeout_s=90.0)
+
+
+def test_box_between_start_and_goal_is_passed_without_contact():
+    cfg = _cfg("dwa")
+    result = _run(cfg, [_goal("past_box", cfg)], [1.0, 2.0, 0.0])
+    assert result.collisions == 0
+    assert result.outcomes[0].status == "reached"
+    # The straight line runs through the box: the path must have gone round it.
+    assert result.path_length_m > 4.0 + 0.2
+
+
+def test_without_avoidance_the_box_is_hit():
+    cfg = _cfg("none", max_escapes=0)
+    result = _run(cfg, [_goal("past_box", cfg)], [1.0, 2.0, 0.0], duration=40.0)
+    assert result.collisions >= 1  # the check above can fail: this is the same case without it
+
+
+def test_doorway_of_077_m_is_crossed():
+    cfg = _cfg("dwa")
+    scene = pipeline.prepare(cfg).scene
+    door = scene.scene.doorway("north_door")
+    opening = scene.world_to_f0(np.array([[*p, 0.0] for p in door.opening]))[:, :2]
+    from navigation.navigator import Doorway
+
+    tasks = [
+        _goal("before_door", cfg),
+        Task("door", "north_door", door=Doorway("north_door", opening, door.depth), timeout_s=60.0),
+    ]
+    result = _run(cfg, tasks, [1.0, 2.0, 0.0])
+    assert result.collisions == 0
+    assert [o.status for o in result.outcomes] == ["reached", "reached"]
+    world = scene.f0_to_world(result.truth_f0)
+    assert world[-1, 1] > 4.15 + 0.5  # beyond the north wall
+    # While inside the wall's depth, the base point stayed within 6 cm of the centre line.
+    inside = (world[:, 1] > 3.9) & (world[:, 1] < 4.25)
+    assert inside.any() and np.max(np.abs(world[inside, 0] - 4.385)) < 0.06
+
+
+def test_stuck_is_detected_and_escaped():
+    cfg = _cfg("braitenberg", stuck_s=4.0, max_escapes=1)
+    # The goal lies outside, behind the north wall: Braitenberg and the goal pull balance out.
+    task = Task(
+        "goal",
+        "outside",
+        pose=pipeline.prepare(cfg).scene.world_to_f0(np.array([2.0, 5.5, math.pi / 2])),
+        timeout_s=60.0,
+    )
+    result = _run(cfg, [task], [2.0, 2.5, math.pi / 2], duration=60.0)
+    out = result.outcomes[0]
+    assert out.escapes == 1 and out.status == "failed"
+    assert result.collisions == 0
+
+
+def test_scan_turn_and_wall_following():
+    cfg = _cfg("dwa")
+    tasks = [
+        Task("scan", "scan", scan_rad=2 * math.pi, timeout_s=30.0),
+        Task("wall_follow", "left wall", wall=("left", 0.4, 3.0), timeout_s=60.0),
+    ]
+    # Start next to the west wall (x = 0), heading north, the wall on the left at 0.4 m.
+    start = [0.4 + 0.2075, 0.8, math.pi / 2]
+    result = _run(cfg, tasks, start)
+    assert [o.status for o in result.outcomes] == ["reached", "reached"]
+    assert result.collisions == 0
+    scene = pipeline.prepare(cfg).scene
+    world = scene.f0_to_world(result.truth_f0)
+    t = result.t
+    scan = t <= result.outcomes[0].t_end
+    total_turn = np.sum(np.abs(np.diff(np.unwrap(world[scan, 2]))))
+    assert total_turn == pytest.approx(2 * math.pi, abs=math.radians(6))
+    follow = (t > result.outcomes[1].t_start + 2.0) & (world[:, 1] < 3.0)
+    side_gap = world[follow, 0] - 0.2075  # distance of the robot's left side to the wall
+    assert np.all(np.abs(side_gap - 0.4) < 0.08)
+
+
+def test_random_goal_trials_with_dwa():
+    cfg = RunConfig()
+    scene = pipeline.prepare(cfg).scene
+    trials = navtrials.draw_trials(scene, cfg.robot, 6, seed=11)
+    for i, trial in enumerate(trials):
+        res = navtrials.run_trial(cfg, scene, trial, seed=i, timeout_s=90.0)
+        assert res.reached and res.collisions == 0, (i, res)
