@@ -44,7 +44,8 @@ def test_saturation_keeps_curvature_and_limit(robot, v, omega):
     v2, omega2 = body_twist(w, robot)
     if abs(v) > 1e-6 and abs(v2) > 1e-9:
         assert omega2 / v2 == pytest.approx(omega / v, rel=1e-9)
-    assert np.sign(v2) == np.sign(round(v, 12)) or abs(v2) < 1e-12
+    if abs(v) > 1e-9:
+        assert np.sign(v2) == np.sign(v)  # never reverses the direction
 
 
 @given(v=speeds, omega=rates)

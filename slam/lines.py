@@ -1,0 +1,154 @@
+"""Line fitting: weighted total least squares in polar form (alpha, r) with its covariance.
+
+A line is {p : p . (cos alpha, sin alpha) = r}, r >= 0, alpha in (-pi, pi] (Arras & Siegwart
+1997; Siegwart & Nourbakhsh 1st ed. section 4.3.1.1, eqs 4.63-4.78). From the weighted centroid
+(xm, ym) and scatter sums S_xx, S_yy, S_xy:
+
+    alpha = 1/2 atan2(-2 S_xy, S_yy - S_xx),    r = xm cos(alpha) + ym sin(alpha)
+
+(then r < 0 is turned into r > 0 by alpha += pi). This is the closed form of eq. 4.73-4.74
+with the quadrant resolved. The covariance of (alpha, r) is the first-order propagation
+C = sum_i J_i Sigma_i J_i^T of each point's 2 x 2 covariance Sigma_i through the analytic
+Jacobian J_i = d(alpha, r)/d(x_i, y_i); the weights are refined once to 1/(n^T Sigma_i n), the
+variance of each point's distance to the line.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.geometry import wrap_angle
+
+
+@dataclass(frozen=True)
+class Line:
+    """A fitted line: ``alpha`` [rad], ``r`` [m] >= 0, covariance ``cov`` (2 x 2) of (alpha, r),
+    and the extent of its supporting points along the line (``t0`` <= ``t1``, [m] from the foot
+    of the normal)."""
+
+    alpha: float
+    r: float
+    cov: np.ndarray
+    n_points: int
+    t0: float = 0.0
+    t1: float = 0.0
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.array([math.cos(self.alpha), math.sin(self.alpha)])
+
+    @property
+    def length(self) -> float:
+        return self.t1 - self.t0
+
+    def endpoints(self) -> np.ndarray:
+        """The segment covered by the supporting points, (2, 2)."""
+        n = self.normal
+        foot, along = self.r * n, np.array([-n[1], n[0]])
+        return np.array([foot + self.t0 * along, foot + self.t1 * along])
+
+    def distances(self, pts: np.ndarray) -> np.ndarray:
+        """Signed orthogonal distances of points (N, 2) to the line."""
+        return pts @ self.normal - self.r
+
+
+def polar_to_points(rho: np.ndarray, theta: np.ndarray, sigma_rho: float | np.ndarray,
+                    sigma_theta: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 2) and their covariances (N, 2, 2) from polar readings with sigmas."""
+    rho, theta = np.asarray(rho, float), np.asarray(theta, float)
+    c, s = np.cos(theta), np.sin(theta)
+    pts = np.column_stack([rho * c, rho * s])
+    var_r = np.broadcast_to(np.asarray(sigma_rho, float) ** 2, rho.shape)
+    var_t = np.broadcast_to(np.asarray(sigma_theta, float) ** 2, rho.shape)
+    J = np.empty((len(rho), 2, 2))
+    J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1] = c, -rho * s, s, rho * c
+    cov = J @ (np.eye(2)[None] * np.stack([var_r, var_t], axis=1)[:, :, None]) @ J.transpose(0, 2, 1)
+    return pts, cov
+
+
+def _fit_weighted(pts: np.ndarray, w: np.ndarray) -> tuple[float, float, float, float, float]:
+    W = w.sum()
+    xm, ym = (w @ pts[:, 0]) / W, (w @ pts[:, 1]) / W
+    dx, dy = pts[:, 0] - xm, pts[:, 1] - ym
+    sxx, syy, sxy = w @ (dx * dx), w @ (dy * dy), w @ (dx * dy)
+    alpha = 0.5 * math.atan2(-2.0 * sxy, syy - sxx)
+    r = xm * math.cos(alpha) + ym * math.sin(alpha)
+    if r < 0:
+        r, alpha = -r, alpha + math.pi
+    return wrap_angle(alpha), r, xm, ym, W
+
+
+def _jacobians(pts, w, alpha, xm, ym, W) -> np.ndarray:
+    """d(alpha, r)/d(x_i, y_i) for every point, (N, 2, 2) (rows alpha, r; columns x, y)."""
+    dx, dy = pts[:, 0] - xm, pts[:, 1] - ym
+    sxx, syy, sxy = w @ (dx * dx), w @ (dy * dy), w @ (dx * dy)
+    num, den = -2.0 * sxy, syy - sxx
+    q = num * num + den * den
+    da_dnum, da_dden = 0.5 * den / q, -0.5 * num / q
+    da_dx = da_dnum * (-2.0 * w * dy) + da_dden * (-2.0 * w * dx)
+    da_dy = da_dnum * (-2.0 * w * dx) + da_dden * (2.0 * w * dy)
+    c, s = math.cos(alpha), math.sin(alpha)
+    lever = -xm * s + ym * c
+    J = np.empty((len(pts), 2, 2))
+    J[:, 0, 0], J[:, 0, 1] = da_dx, da_dy
+    J[:, 1, 0] = w / W * c + lever * da_dx
+    J[:, 1, 1] = w / W * s + lever * da_dy
+    return J
+
+
+def fit_line(pts: np.ndarray, cov: np.ndarray | None = None, refine: bool = True) -> Line:
+    """Weighted total least squares fit of points (N >= 2, 2) with covariances (N, 2, 2).
+
+    Without covariances every point gets weight 1 and an isotropic 1 cm standard deviation for
+    the covariance of the result.
+    """
+    pts = np.asarray(pts, dtype=float)
+    if len(pts) < 2:
+        raise ValueError("a line needs at least 2 points")
+    if cov is None:
+        cov = np.broadcast_to(np.eye(2) * 1e-4, (len(pts), 2, 2))
+        refine = False
+    w = np.ones(len(pts))
+    alpha, r, xm, ym, W = _fit_weighted(pts, w)
+    if refine:
+        n = np.array([math.cos(alpha), math.sin(alpha)])
+        w = 1.0 / np.maximum(np.einsum("i,nij,j->n", n, cov, n), 1e-12)
+        alpha, r, xm, ym, W = _fit_weighted(pts, w)
+    J = _jacobians(pts, w, alpha, xm, ym, W)
+    C = np.einsum("nij,njk,nlk->il", J, cov, J)
+    along = pts @ np.array([-math.sin(alpha), math.cos(alpha)])
+    return Line(alpha, r, 0.5 * (C + C.T), len(pts), float(along.min()), float(along.max()))
+
+
+def fit_line_cartesian(pts: np.ndarray) -> Line:
+    """Ordinary least squares y = a + b x (or x = a + b y when the points are steep), turned
+    into (alpha, r). Errors are taken in one coordinate only: for comparison with TLS."""
+    pts = np.asarray(pts, dtype=float)
+    x, y = pts[:, 0], pts[:, 1]
+    steep = np.ptp(y) > np.ptp(x)
+    u, v = (y, x) if steep else (x, y)
+    b, a = np.polyfit(u, v, 1)
+    # v = a + b u  <=>  -b u + v = a; normal (-b, 1) in (u, v) coordinates.
+    nu, nv = -b, 1.0
+    norm = math.hypot(nu, nv)
+    nx, ny = (nv, nu) if steep else (nu, nv)
+    alpha, r = math.atan2(ny / norm, nx / norm), a / norm
+    if r < 0:
+        alpha, r = alpha + math.pi, -r
+    alpha = wrap_angle(alpha)
+    along = pts @ np.array([-math.sin(alpha), math.cos(alpha)])
+    return Line(alpha, r, np.full((2, 2), np.nan), len(pts), float(along.min()),
+                float(along.max()))
+
+
+def line_in_frame(line: Line, pose: np.ndarray) -> tuple[float, float]:
+    """(alpha, r) of a line given in frame ``pose`` (pose of that frame in the parent),
+    expressed in the parent frame."""
+    alpha = line.alpha + pose[2]
+    r = line.r + pose[0] * math.cos(alpha) + pose[1] * math.sin(alpha)
+    if r < 0:
+        return wrap_angle(alpha + math.pi), -r
+    return wrap_angle(alpha), r
