@@ -1,0 +1,76 @@
+"""Odometry: eq. 5.7-5.9 at the axle, mapped to the reference point; Jacobians checked."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sim.simulator import DriveConfig, SimConfig, Simulator
+from slam.odometry import Odometry, OdometryConfig, propagate
+
+CFG = OdometryConfig(k_r_m=1e-4, k_l_m=2e-4)
+
+
+def _num_jac(f, x, eps=1e-7):
+    x = np.asarray(x, float)
+    cols = []
+    for i in range(len(x)):
+        d = np.zeros_like(x)
+        d[i] = eps
+        diff = f(x + d) - f(x - d)
+        diff[2] = math.remainder(diff[2], 2 * math.pi)
+        cols.append(diff / (2 * eps))
+    return np.column_stack(cols)
+
+
+@given(th=st.floats(-3.1, 3.1), ds_r=st.floats(-0.06, 0.06), ds_l=st.floats(-0.06, 0.06))
+def test_jacobians_match_finite_differences(th, ds_r, ds_l):
+    pose = np.array([1.0, 2.0, th])
+    _, F, _ = propagate(pose, ds_r, ds_l, 0.331, 0.0445, CFG)
+    F_num = _num_jac(lambda p: propagate(p, ds_r, ds_l, 0.331, 0.0445, CFG)[0], pose)
+    assert np.allclose(F, F_num, atol=1e-6)
+    # The noise Jacobian G (in Q = G diag(k |ds|) G^T) against the wheel increments.
+    G_num = _num_jac(lambda u: propagate(pose, u[0], u[1], 0.331, 0.0445, CFG)[0],
+                     np.array([ds_r, ds_l]))
+    Q_num = G_num @ np.diag([CFG.k_r_m * abs(ds_r), CFG.k_l_m * abs(ds_l)]) @ G_num.T
+    _, _, Q = propagate(pose, ds_r, ds_l, 0.331, 0.0445, CFG)
+    assert np.allclose(Q, Q_num, atol=1e-10)
+
+
+def test_dead_reckoning_follows_an_ideal_simulator(empty_room, robot):
+    sim = Simulator(empty_room, robot, SimConfig(drive=DriveConfig(latency_steps=0)),
+                    np.random.default_rng(0), start_pose=np.array([3.0, 3.0, 0.2]))
+    frame = sim.reset()
+    odo = Odometry(robot, CFG, frame.true_pose)
+    odo.update(frame.wheel_angles)
+    for k in range(400):
+        frame = sim.step(np.array([4.0 + 2 * math.sin(k / 30), 4.5]))
+        odo.update(frame.wheel_angles)
+    # Midpoint integration of each 5 cm step against the exact arc: sub-millimetre over 7 m.
+    assert np.hypot(*(odo.pose[:2] - frame.true_pose[:2])) < 1e-3
+    assert abs(math.remainder(odo.pose[2] - frame.true_pose[2], 2 * math.pi)) < 1e-6
+    assert np.all(np.linalg.eigvalsh(odo.cov) > 0)
+
+
+def test_covariance_matches_monte_carlo(robot):
+    """Noise on the wheel increments with the model's variances gives the propagated spread."""
+    rng = np.random.default_rng(1)
+    steps = [(0.04, 0.03)] * 50
+    odo = Odometry(robot, CFG, np.zeros(3))
+    for ds_r, ds_l in steps:
+        odo.pose, F, Q = odo.step(odo.pose, ds_r, ds_l)
+        odo.cov = F @ odo.cov @ F.T + Q
+    finals = []
+    for _ in range(4000):
+        p = np.zeros(3)
+        for ds_r, ds_l in steps:
+            e = rng.standard_normal(2) * np.sqrt([CFG.k_r_m * ds_r, CFG.k_l_m * ds_l])
+            p, _, _ = propagate(p, ds_r + e[0], ds_l + e[1], robot.track_m, robot.axle_offset_m,
+                                CFG)
+        finals.append(p)
+    mc = np.cov(np.array(finals).T)
+    assert np.sqrt(np.diag(mc)) == pytest.approx(np.sqrt(np.diag(odo.cov)), rel=0.08)
