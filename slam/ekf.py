@@ -1,0 +1,135 @@
+"""EKF localisation in F0 with wall lines (filterpy's ExtendedKalmanFilter).
+
+State: the reference-point pose [x, y, theta] in F0. Prediction from the wheel increments with
+the (k_r, k_l) odometry model (``slam.odometry``); update with lines extracted in the base
+frame, matched to a line map in F0 (Siegwart & Nourbakhsh 1st ed. section 5.6.3):
+
+    z_hat = [alpha_W - theta,  r_W - (x cos alpha_W + y sin alpha_W)]
+    H = [[0, 0, -1], [-cos alpha_W, -sin alpha_W, 0]]
+
+When the predicted r is negative the robot is behind the line's normal: the prediction is
+flipped to (alpha + pi, -r) and the second row of H changes sign. Matching uses the innovation
+covariance S = H P H^T + R and a chi-square gate with 2 degrees of freedom (9.21 = 99 %);
+the residual wraps the angle. Each observation is paired with at most one map line and each map
+line with at most one observation (greedy in increasing Mahalanobis distance).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from sim.geometry import wrap_angle
+from slam.lines import Line
+from slam.odometry import OdometryConfig, propagate
+
+
+@dataclass(frozen=True)
+class MapLine:
+    """A wall of the line map, in F0: alpha [rad], r [m] >= 0."""
+
+    alpha: float
+    r: float
+    name: str = ""
+
+
+def predict_line(pose: np.ndarray, m: MapLine) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted (alpha, r) of map line ``m`` seen from ``pose``, and its Jacobian H (2 x 3)."""
+    ca, sa = math.cos(m.alpha), math.sin(m.alpha)
+    r = m.r - (pose[0] * ca + pose[1] * sa)
+    z = np.array([wrap_angle(m.alpha - pose[2]), r])
+    H = np.array([[0.0, 0.0, -1.0], [-ca, -sa, 0.0]])
+    if r < 0.0:
+        z = np.array([wrap_angle(z[0] + math.pi), -r])
+        H[1] = -H[1]
+    return z, H
+
+
+def _residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    d[0] = wrap_angle(float(d[0]))
+    return d
+
+
+@dataclass(frozen=True)
+class Match:
+    observation: int
+    map_index: int
+    mahalanobis2: float
+
+
+class LineEKF:
+    """The filter; ``predict`` each control period, ``update`` when lines were extracted."""
+
+    def __init__(self, pose: np.ndarray, cov: np.ndarray, robot, odometry: OdometryConfig,
+                 gate: float = 9.21):
+        self.kf = ExtendedKalmanFilter(dim_x=3, dim_z=2)
+        self.kf.x = np.asarray(pose, dtype=float).reshape(3, 1).copy()
+        self.kf.P = np.asarray(cov, dtype=float).copy()
+        self.track = robot.track_m
+        self.offset = robot.axle_offset_m
+        self.odometry = odometry
+        self.gate = gate
+        self.map: list[MapLine] = []
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.kf.x[:, 0].copy()
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.kf.P.copy()
+
+    def predict(self, ds_r: float, ds_l: float) -> None:
+        """Propagate with the wheel increments [m] (nonlinear model; filterpy's predict is
+        linear, so x and P are set directly, as its documentation suggests)."""
+        x2, F, Q = propagate(self.pose, ds_r, ds_l, self.track, self.offset, self.odometry)
+        self.kf.x = x2.reshape(3, 1)
+        self.kf.P = F @ self.kf.P @ F.T + Q
+        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+
+    def associate(self, lines: list[Line]) -> list[Match]:
+        """Gated, one-to-one pairing of observed lines with map lines."""
+        cands = []
+        P = self.kf.P
+        x = self.pose
+        for j, m in enumerate(self.map):
+            z_hat, H = predict_line(x, m)
+            for i, obs in enumerate(lines):
+                v = _residual([obs.alpha, obs.r], z_hat)
+                S = H @ P @ H.T + obs.cov
+                d2 = float(v @ np.linalg.solve(S, v))
+                if d2 <= self.gate:
+                    cands.append((d2, i, j))
+        cands.sort()
+        used_obs, used_map, out = set(), set(), []
+        for d2, i, j in cands:
+            if i in used_obs or j in used_map:
+                continue
+            used_obs.add(i)
+            used_map.add(j)
+            out.append(Match(i, j, d2))
+        return out
+
+    def update(self, lines: list[Line]) -> list[tuple[Match, float]]:
+        """Fuse the matched observations one after the other; returns (match, NIS) pairs."""
+        done = []
+        for match in self.associate(lines):
+            obs, m = lines[match.observation], self.map[match.map_index]
+
+            def hjac(x, m=m):
+                return predict_line(x[:, 0], m)[1]
+
+            def hx(x, m=m):
+                return predict_line(x[:, 0], m)[0].reshape(2, 1)
+
+            z = np.array([[obs.alpha], [obs.r]])
+            self.kf.update(z, hjac, hx, R=obs.cov,
+                           residual=lambda a, b: _residual(a[:, 0], b[:, 0]).reshape(2, 1))
+            self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
+            y = self.kf.y[:, 0]
+            done.append((match, float(y @ self.kf.SI @ y)))
+        return done

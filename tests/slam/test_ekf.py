@@ -1,0 +1,101 @@
+"""The line EKF: measurement Jacobian, localisation from two orthogonal walls, gating,
+one-to-one association."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from slam.ekf import LineEKF, MapLine, predict_line
+from slam.lines import Line
+from slam.odometry import OdometryConfig
+
+# The two walls of F0 in the advRob room: y0 = 0 (the partition) and x0 = 0 (the east wall);
+# normals point out of the room (towards the walls as seen from inside).
+WALLS = [MapLine(-math.pi / 2, 0.0, "partition"), MapLine(math.pi, 0.0, "east wall")]
+
+
+def _obs(pose, m: MapLine, rng=None, sigma=(math.radians(1.0), 0.01), bias=(0.0, 0.0)):
+    z, _ = predict_line(pose, m)
+    if rng is not None:
+        z = z + np.asarray(sigma) * rng.standard_normal(2)
+    z = z + np.asarray(bias)
+    return Line(float(z[0]), float(z[1]), np.diag(np.square(sigma)), 30)
+
+
+@given(x=st.floats(0.5, 10), y=st.floats(0.5, 7), th=st.floats(-3.1, 3.1),
+       a=st.floats(-3.1, 3.1), r=st.floats(0.0, 12))
+def test_measurement_jacobian(x, y, th, a, r):
+    m = MapLine(a, r)
+    pose = np.array([x, y, th])
+    z, H = predict_line(pose, m)
+    eps = 1e-7
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = eps
+        zp, _ = predict_line(pose + d, m)
+        zm, _ = predict_line(pose - d, m)
+        if np.sign(zp[1]) != np.sign(zm[1]) or abs(z[1]) < 1e-5:
+            continue  # at the flip itself the model is not differentiable
+        num = (zp - zm) / (2 * eps)
+        num[0] = math.remainder(zp[0] - zm[0], 2 * math.pi) / (2 * eps)
+        assert np.allclose(H[:, k], num, atol=1e-5)
+    assert z[1] >= 0
+
+
+def test_two_orthogonal_walls_localise_the_pose(robot):
+    truth = np.array([4.275, 3.425, math.radians(-45)])
+    rng = np.random.default_rng(0)
+    ekf = LineEKF(truth + [0.3, -0.2, 0.1], np.diag([0.3**2, 0.3**2, 0.15**2]), robot,
+                  OdometryConfig(), gate=1e9)
+    ekf.map = list(WALLS)
+    for _ in range(20):
+        ekf.update([_obs(truth, m, rng) for m in WALLS])
+    err = ekf.pose - truth
+    err[2] = math.remainder(err[2], 2 * math.pi)
+    sd = np.sqrt(np.diag(ekf.cov))
+    assert np.all(np.abs(err) < 4 * sd)
+    assert sd[0] < 0.005 and sd[1] < 0.005 and sd[2] < math.radians(0.5)
+
+
+def test_one_wall_leaves_the_along_wall_coordinate_unobservable(robot):
+    truth = np.array([4.0, 3.0, 0.3])
+    ekf = LineEKF(truth, np.diag([0.2**2, 0.2**2, 0.1**2]), robot, OdometryConfig())
+    ekf.map = [WALLS[0]]
+    for _ in range(10):
+        ekf.update([_obs(truth, WALLS[0])])
+    sd = np.sqrt(np.diag(ekf.cov))
+    assert sd[0] == pytest.approx(0.2, rel=0.05)  # x0 runs along the partition: not observed
+    assert sd[1] < 0.01
+
+
+def test_gate_rejects_an_outlier_line(robot):
+    truth = np.array([4.0, 3.0, 0.3])
+    ekf = LineEKF(truth, np.diag([0.02**2, 0.02**2, 0.01**2]), robot, OdometryConfig())
+    ekf.map = list(WALLS)
+    outlier = _obs(truth, WALLS[0], bias=(math.radians(20), 0.0))
+    good = _obs(truth, WALLS[1])
+    fused = ekf.update([outlier, good])
+    assert [m.observation for m, _ in fused] == [1]
+    assert all(nis <= 9.21 for _, nis in fused)
+
+
+def test_association_is_one_to_one(robot):
+    truth = np.array([4.0, 3.0, 0.3])
+    ekf = LineEKF(truth, np.diag([0.05**2, 0.05**2, 0.02**2]), robot, OdometryConfig())
+    ekf.map = [WALLS[0]]
+    twins = [_obs(truth, WALLS[0], bias=(0.0, 0.004)), _obs(truth, WALLS[0], bias=(0.0, -0.001))]
+    matches = ekf.associate(twins)
+    assert len(matches) == 1 and matches[0].observation == 1  # the closer one wins
+
+
+def test_predict_grows_the_covariance(robot):
+    ekf = LineEKF(np.zeros(3), np.zeros((3, 3)), robot, OdometryConfig())
+    for _ in range(20):
+        ekf.predict(0.02, 0.02)
+    assert ekf.pose[0] == pytest.approx(0.4, abs=1e-9)
+    assert np.all(np.linalg.eigvalsh(ekf.cov) > 0)
