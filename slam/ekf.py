@@ -64,8 +64,9 @@ class Match:
 class LineEKF:
     """The filter; ``predict`` each control period, ``update`` when lines were extracted."""
 
-    def __init__(self, pose: np.ndarray, cov: np.ndarray, robot, odometry: OdometryConfig,
-                 gate: float = 9.21):
+    def __init__(
+        self, pose: np.ndarray, cov: np.ndarray, robot, odometry: OdometryConfig, gate: float = 9.21
+    ):
         self.kf = ExtendedKalmanFilter(dim_x=3, dim_z=2)
         self.kf.x = np.asarray(pose, dtype=float).reshape(3, 1).copy()
         self.kf.P = np.asarray(cov, dtype=float).copy()
@@ -127,8 +128,13 @@ class LineEKF:
                 return predict_line(x[:, 0], m)[0].reshape(2, 1)
 
             z = np.array([[obs.alpha], [obs.r]])
-            self.kf.update(z, hjac, hx, R=obs.cov,
-                           residual=lambda a, b: _residual(a[:, 0], b[:, 0]).reshape(2, 1))
+            self.kf.update(
+                z,
+                hjac,
+                hx,
+                R=obs.cov,
+                residual=lambda a, b: _residual(a[:, 0], b[:, 0]).reshape(2, 1),
+            )
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
             y = self.kf.y[:, 0]
             done.append((match, float(y @ self.kf.SI @ y)))

@@ -55,8 +55,12 @@ class Line:
         return pts @ self.normal - self.r
 
 
-def polar_to_points(rho: np.ndarray, theta: np.ndarray, sigma_rho: float | np.ndarray,
-                    sigma_theta: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def polar_to_points(
+    rho: np.ndarray,
+    theta: np.ndarray,
+    sigma_rho: float | np.ndarray,
+    sigma_theta: float | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Points (N, 2) and their covariances (N, 2, 2) from polar readings with sigmas."""
     rho, theta = np.asarray(rho, float), np.asarray(theta, float)
     c, s = np.cos(theta), np.sin(theta)
@@ -65,7 +69,9 @@ def polar_to_points(rho: np.ndarray, theta: np.ndarray, sigma_rho: float | np.nd
     var_t = np.broadcast_to(np.asarray(sigma_theta, float) ** 2, rho.shape)
     J = np.empty((len(rho), 2, 2))
     J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1] = c, -rho * s, s, rho * c
-    cov = J @ (np.eye(2)[None] * np.stack([var_r, var_t], axis=1)[:, :, None]) @ J.transpose(0, 2, 1)
+    cov = (
+        J @ (np.eye(2)[None] * np.stack([var_r, var_t], axis=1)[:, :, None]) @ J.transpose(0, 2, 1)
+    )
     return pts, cov
 
 
@@ -140,8 +146,7 @@ def fit_line_cartesian(pts: np.ndarray) -> Line:
         alpha, r = alpha + math.pi, -r
     alpha = wrap_angle(alpha)
     along = pts @ np.array([-math.sin(alpha), math.cos(alpha)])
-    return Line(alpha, r, np.full((2, 2), np.nan), len(pts), float(along.min()),
-                float(along.max()))
+    return Line(alpha, r, np.full((2, 2), np.nan), len(pts), float(along.min()), float(along.max()))
 
 
 def line_in_frame(line: Line, pose: np.ndarray) -> tuple[float, float]:

@@ -45,8 +45,13 @@ def axle_step(axle: np.ndarray, ds_r: float, ds_l: float, track: float) -> np.nd
     """Axle pose after the wheels roll ``ds_r``, ``ds_l`` [m] (eq. 5.7)."""
     ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / track
     phi = axle[2] + 0.5 * dth
-    return np.array([axle[0] + ds * math.cos(phi), axle[1] + ds * math.sin(phi),
-                     wrap_angle(float(axle[2] + dth))])
+    return np.array(
+        [
+            axle[0] + ds * math.cos(phi),
+            axle[1] + ds * math.sin(phi),
+            wrap_angle(float(axle[2] + dth)),
+        ]
+    )
 
 
 def axle_jacobians(axle: np.ndarray, ds_r: float, ds_l: float, track: float) -> AxleMotion:
@@ -56,17 +61,22 @@ def axle_jacobians(axle: np.ndarray, ds_r: float, ds_l: float, track: float) -> 
     c, s = math.cos(phi), math.sin(phi)
     k = ds / (2.0 * track)
     F_p = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
-    F_rl = np.array([[0.5 * c - k * s, 0.5 * c + k * s],
-                     [0.5 * s + k * c, 0.5 * s - k * c],
-                     [1.0 / track, -1.0 / track]])
+    F_rl = np.array(
+        [
+            [0.5 * c - k * s, 0.5 * c + k * s],
+            [0.5 * s + k * c, 0.5 * s - k * c],
+            [1.0 / track, -1.0 / track],
+        ]
+    )
     return AxleMotion(F_p, F_rl)
 
 
 class Odometry:
     """Dead reckoning of the reference point from cumulative wheel angles, with covariance."""
 
-    def __init__(self, robot: RobotSpec, cfg: OdometryConfig, pose: np.ndarray,
-                 cov: np.ndarray | None = None):
+    def __init__(
+        self, robot: RobotSpec, cfg: OdometryConfig, pose: np.ndarray, cov: np.ndarray | None = None
+    ):
         self.r = robot.wheel_radius_m
         self.b = robot.track_m
         self.d = robot.axle_offset_m
@@ -85,8 +95,9 @@ class Odometry:
         self._last = wheel_angles.copy()
         return float(d[1]), float(d[0])
 
-    def step(self, pose: np.ndarray, ds_r: float, ds_l: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(
+        self, pose: np.ndarray, ds_r: float, ds_l: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference-point pose after the increments, F (3 x 3, d pose'/d pose) and the
         process noise Q (3 x 3) of the step."""
         return propagate(pose, ds_r, ds_l, self.b, self.d, self.cfg)
@@ -99,8 +110,9 @@ class Odometry:
         return self.pose
 
 
-def propagate(pose: np.ndarray, ds_r: float, ds_l: float, track: float, offset: float,
-              cfg: OdometryConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def propagate(
+    pose: np.ndarray, ds_r: float, ds_l: float, track: float, offset: float, cfg: OdometryConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One odometry step of the reference point: (pose', F, Q).
 
     The reference point p and the axle a are related by a = p + d (cos, sin)(theta); the step

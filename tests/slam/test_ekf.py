@@ -27,8 +27,13 @@ def _obs(pose, m: MapLine, rng=None, sigma=(math.radians(1.0), 0.01), bias=(0.0,
     return Line(float(z[0]), float(z[1]), np.diag(np.square(sigma)), 30)
 
 
-@given(x=st.floats(0.5, 10), y=st.floats(0.5, 7), th=st.floats(-3.1, 3.1),
-       a=st.floats(-3.1, 3.1), r=st.floats(0.0, 12))
+@given(
+    x=st.floats(0.5, 10),
+    y=st.floats(0.5, 7),
+    th=st.floats(-3.1, 3.1),
+    a=st.floats(-3.1, 3.1),
+    r=st.floats(0.0, 12),
+)
 def test_measurement_jacobian(x, y, th, a, r):
     m = MapLine(a, r)
     pose = np.array([x, y, th])
@@ -50,8 +55,13 @@ def test_measurement_jacobian(x, y, th, a, r):
 def test_two_orthogonal_walls_localise_the_pose(robot):
     truth = np.array([4.275, 3.425, math.radians(-45)])
     rng = np.random.default_rng(0)
-    ekf = LineEKF(truth + [0.3, -0.2, 0.1], np.diag([0.3**2, 0.3**2, 0.15**2]), robot,
-                  OdometryConfig(), gate=1e9)
+    ekf = LineEKF(
+        truth + [0.3, -0.2, 0.1],
+        np.diag([0.3**2, 0.3**2, 0.15**2]),
+        robot,
+        OdometryConfig(),
+        gate=1e9,
+    )
     ekf.map = list(WALLS)
     for _ in range(20):
         ekf.update([_obs(truth, m, rng) for m in WALLS])

@@ -12,8 +12,27 @@ from hypothesis import strategies as st
 from slam.lines import fit_line, fit_line_cartesian, line_in_frame, polar_to_points
 
 # Siegwart & Nourbakhsh, Table 4.2: 17 points at theta = 0, 5, ..., 80 deg.
-RHO = np.array([0.5197, 0.4404, 0.4850, 0.4222, 0.4132, 0.4371, 0.3912, 0.3949, 0.3919,
-                0.4276, 0.4075, 0.3956, 0.4053, 0.4752, 0.5032, 0.5273, 0.4879])
+RHO = np.array(
+    [
+        0.5197,
+        0.4404,
+        0.4850,
+        0.4222,
+        0.4132,
+        0.4371,
+        0.3912,
+        0.3949,
+        0.3919,
+        0.4276,
+        0.4075,
+        0.3956,
+        0.4053,
+        0.4752,
+        0.5032,
+        0.5273,
+        0.4879,
+    ]
+)
 THETA = np.radians(np.arange(0, 85, 5))
 
 
@@ -32,8 +51,12 @@ def test_propagated_covariance_matches_monte_carlo():
     rng = np.random.default_rng(0)
     samples = []
     for _ in range(10_000):
-        p, c = polar_to_points(RHO + s_rho * rng.standard_normal(17),
-                               THETA + s_theta * rng.standard_normal(17), s_rho, s_theta)
+        p, c = polar_to_points(
+            RHO + s_rho * rng.standard_normal(17),
+            THETA + s_theta * rng.standard_normal(17),
+            s_rho,
+            s_theta,
+        )
         fit = fit_line(p, c)
         samples.append([fit.alpha, fit.r])
     mc = np.cov(np.array(samples).T)

@@ -34,16 +34,22 @@ def test_jacobians_match_finite_differences(th, ds_r, ds_l):
     F_num = _num_jac(lambda p: propagate(p, ds_r, ds_l, 0.331, 0.0445, CFG)[0], pose)
     assert np.allclose(F, F_num, atol=1e-6)
     # The noise Jacobian G (in Q = G diag(k |ds|) G^T) against the wheel increments.
-    G_num = _num_jac(lambda u: propagate(pose, u[0], u[1], 0.331, 0.0445, CFG)[0],
-                     np.array([ds_r, ds_l]))
+    G_num = _num_jac(
+        lambda u: propagate(pose, u[0], u[1], 0.331, 0.0445, CFG)[0], np.array([ds_r, ds_l])
+    )
     Q_num = G_num @ np.diag([CFG.k_r_m * abs(ds_r), CFG.k_l_m * abs(ds_l)]) @ G_num.T
     _, _, Q = propagate(pose, ds_r, ds_l, 0.331, 0.0445, CFG)
     assert np.allclose(Q, Q_num, atol=1e-10)
 
 
 def test_dead_reckoning_follows_an_ideal_simulator(empty_room, robot):
-    sim = Simulator(empty_room, robot, SimConfig(drive=DriveConfig(latency_steps=0)),
-                    np.random.default_rng(0), start_pose=np.array([3.0, 3.0, 0.2]))
+    sim = Simulator(
+        empty_room,
+        robot,
+        SimConfig(drive=DriveConfig(latency_steps=0)),
+        np.random.default_rng(0),
+        start_pose=np.array([3.0, 3.0, 0.2]),
+    )
     frame = sim.reset()
     odo = Odometry(robot, CFG, frame.true_pose)
     odo.update(frame.wheel_angles)
@@ -69,8 +75,9 @@ def test_covariance_matches_monte_carlo(robot):
         p = np.zeros(3)
         for ds_r, ds_l in steps:
             e = rng.standard_normal(2) * np.sqrt([CFG.k_r_m * ds_r, CFG.k_l_m * ds_l])
-            p, _, _ = propagate(p, ds_r + e[0], ds_l + e[1], robot.track_m, robot.axle_offset_m,
-                                CFG)
+            p, _, _ = propagate(
+                p, ds_r + e[0], ds_l + e[1], robot.track_m, robot.axle_offset_m, CFG
+            )
         finals.append(p)
     mc = np.cov(np.array(finals).T)
     assert np.sqrt(np.diag(mc)) == pytest.approx(np.sqrt(np.diag(odo.cov)), rel=0.08)

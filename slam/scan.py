@@ -1,0 +1,144 @@
+"""Sonar points and the scan buffer registered by odometry.
+
+A reading r of sonar i becomes a point on its beam axis, p = s_i + r (cos, sin)(yaw_i), in the
+base frame. Its covariance has the range noise along the beam and the cone's angular
+uncertainty across it: a reflector anywhere in the +/-15 deg cone is equally likely, so the
+bearing's standard deviation is 30 deg / sqrt(12) (a uniform distribution of that width).
+
+The buffer keeps the points of the last ``length_m`` of travel and ``turn_rad`` of turning,
+each stored in the odometry frame with the odometry pose it was taken at. Expressed in the
+current base frame, an old point also carries the odometry drift accumulated since it was
+taken (the growth of the dead-reckoning covariance over that interval, mapped to the point).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from sim import geometry as geo
+
+
+class ScanConfig(BaseModel):
+    """How many sonar points the buffer keeps and how uncertain each is."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    length_m: float = Field(3.0, gt=0, description="travel covered by the buffer")
+    turn_rad: float = Field(2 * math.pi + 0.5, gt=0, description="turning covered by the buffer")
+    sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per point")
+    cone_full_angle_deg: float = Field(30.0, gt=0, lt=180)
+    max_points: int = Field(4000, ge=16)
+
+
+def sonar_points(
+    ranges: np.ndarray,
+    sonar_xy: np.ndarray,
+    sonar_yaw: np.ndarray,
+    sigma_range_m: float,
+    cone_full_angle_deg: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (M, 2) in the base frame for the finite readings, their covariances (M, 2, 2),
+    and the indices of the sonars they come from (M,)."""
+    idx = np.nonzero(np.isfinite(ranges))[0]
+    r = ranges[idx]
+    c, s = np.cos(sonar_yaw[idx]), np.sin(sonar_yaw[idx])
+    pts = sonar_xy[idx] + r[:, None] * np.column_stack([c, s])
+    sigma_across = r * math.radians(cone_full_angle_deg) / math.sqrt(12.0)
+    along = np.stack([c, s], axis=1)
+    across = np.stack([-s, c], axis=1)
+    cov = (
+        sigma_range_m**2 * along[:, :, None] * along[:, None, :]
+        + (sigma_across**2)[:, None, None] * across[:, :, None] * across[:, None, :]
+    )
+    return pts, cov, idx
+
+
+@dataclass
+class _Entry:
+    pose: np.ndarray  # odometry pose at capture
+    cov: np.ndarray  # odometry covariance at capture
+    travelled: float  # odometry distance at capture
+    turned: float
+    pts_odom: np.ndarray  # (M, 2) in the odometry frame
+    cov_base: np.ndarray  # (M, 2, 2) sensor covariance in the base frame at capture
+    sonar: np.ndarray  # (M,) sonar index
+    ranges: np.ndarray  # (M,)
+
+
+class ScanBuffer:
+    """Odometry-registered sonar points of the recent past."""
+
+    def __init__(self, cfg: ScanConfig, sonar_xy: np.ndarray, sonar_yaw: np.ndarray):
+        self.cfg = cfg
+        self._xy, self._yaw = np.asarray(sonar_xy, float), np.asarray(sonar_yaw, float)
+        self._entries: deque[_Entry] = deque()
+        self._travelled = 0.0
+        self._turned = 0.0
+        self._last_pose: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return sum(len(e.pts_odom) for e in self._entries)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def add(self, odom_pose: np.ndarray, odom_cov: np.ndarray, ranges: np.ndarray) -> None:
+        """Store one reading taken at the odometry pose ``odom_pose``."""
+        if self._last_pose is not None:
+            self._travelled += float(np.hypot(*(odom_pose[:2] - self._last_pose[:2])))
+            self._turned += abs(geo.wrap_angle(float(odom_pose[2] - self._last_pose[2])))
+        self._last_pose = np.asarray(odom_pose, dtype=float).copy()
+        pts, cov, idx = sonar_points(
+            ranges, self._xy, self._yaw, self.cfg.sigma_range_m, self.cfg.cone_full_angle_deg
+        )
+        if len(pts):
+            self._entries.append(
+                _Entry(
+                    self._last_pose,
+                    np.asarray(odom_cov, float).copy(),
+                    self._travelled,
+                    self._turned,
+                    geo.transform_points(self._last_pose, pts),
+                    cov,
+                    idx,
+                    ranges[idx],
+                )
+            )
+        while self._entries and (
+            self._travelled - self._entries[0].travelled > self.cfg.length_m
+            or self._turned - self._entries[0].turned > self.cfg.turn_rad
+            or len(self) > self.cfg.max_points
+        ):
+            self._entries.popleft()
+
+    def points(
+        self, odom_pose: np.ndarray, odom_cov: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All buffered points in the current base frame (N, 2), their covariances (N, 2, 2)
+        including the odometry drift since each was taken, and the capture order (N,)."""
+        if not self._entries:
+            return np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=int)
+        inv = geo.inverse(np.asarray(odom_pose, float))
+        R_now = geo.rot2(-odom_pose[2])
+        pts, covs, order = [], [], []
+        for k, e in enumerate(self._entries):
+            p = geo.transform_points(inv, e.pts_odom)
+            R = geo.rot2(e.pose[2] - odom_pose[2])  # capture base frame -> current base frame
+            c = R[None] @ e.cov_base @ R.T[None]
+            # Drift since capture, position part only, rotated into the current base frame;
+            # the heading part moves far points more, which the lever term adds.
+            d_cov = np.asarray(odom_cov) - e.cov
+            d_pos = R_now @ d_cov[:2, :2] @ R_now.T
+            var_th = max(float(d_cov[2, 2]), 0.0)
+            lever = p - geo.transform_points(inv, e.pose[None, :2])
+            perp = np.column_stack([-lever[:, 1], lever[:, 0]])
+            c = c + d_pos[None] + var_th * perp[:, :, None] * perp[:, None, :]
+            pts.append(p)
+            covs.append(c)
+            order.append(np.full(len(p), k))
+        return np.vstack(pts), np.concatenate(covs), np.concatenate(order)

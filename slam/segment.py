@@ -1,0 +1,160 @@
+"""Segmentation: which points belong to which wall.
+
+- ``split_and_merge`` for ordered points (a scan): split recursively at the point farthest
+  from the chord while it is farther than ``split_m``, then merge neighbours that fit one line.
+- ``ransac`` for unordered points (a sonar buffer): repeatedly fit the line supported by the
+  most points within ``inlier_m``, refit it by weighted TLS, remove its points.
+- ``merge_collinear``: join segments whose (alpha, r) differ by less than a Mahalanobis
+  threshold and refit them on their raw points.
+
+Every segment keeps at least ``min_points`` points and ``min_length_m`` of extent. The
+points are assumed gap-free along a segment within ``max_gap_m``; a larger gap splits it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from sim.geometry import wrap_angle
+from slam.lines import Line, fit_line
+
+
+class SegmentConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    min_points: int = Field(8, ge=2)
+    min_length_m: float = Field(0.4, ge=0)
+    max_gap_m: float = Field(0.5, gt=0, description="a larger gap along a line splits it")
+    inlier_m: float = Field(0.04, gt=0, description="RANSAC: distance to count as support")
+    ransac_trials: int = Field(200, ge=1)
+    max_lines: int = Field(8, ge=1)
+    split_m: float = Field(0.05, gt=0, description="split-and-merge: split threshold")
+    merge_chi2: float = Field(9.21, gt=0, description="merge two lines closer than this")
+
+
+@dataclass(frozen=True)
+class Segment:
+    line: Line
+    indices: np.ndarray  # of the supporting points
+
+
+def _fit(pts, cov, idx) -> Line:
+    return fit_line(pts[idx], None if cov is None else cov[idx])
+
+
+def _largest_run(along: np.ndarray, max_gap: float) -> np.ndarray:
+    """Indices (into ``along``) of the longest run without a gap larger than ``max_gap``."""
+    order = np.argsort(along)
+    gaps = np.nonzero(np.diff(along[order]) > max_gap)[0]
+    bounds = np.concatenate([[0], gaps + 1, [len(order)]])
+    k = int(np.argmax(np.diff(bounds)))
+    return order[bounds[k] : bounds[k + 1]]
+
+
+def _accept(line: Line, cfg: SegmentConfig) -> bool:
+    return line.n_points >= cfg.min_points and line.length >= cfg.min_length_m
+
+
+def ransac(
+    pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig, rng: np.random.Generator
+) -> list[Segment]:
+    """Lines in unordered points (N, 2) with covariances (N, 2, 2) or None."""
+    remaining = np.arange(len(pts))
+    out: list[Segment] = []
+    while len(remaining) >= cfg.min_points and len(out) < cfg.max_lines:
+        p = pts[remaining]
+        i = rng.integers(0, len(p), cfg.ransac_trials)
+        j = rng.integers(0, len(p), cfg.ransac_trials)
+        keep = i != j
+        a, b = p[i[keep]], p[j[keep]]
+        d = b - a
+        norm = np.hypot(d[:, 0], d[:, 1])
+        ok = norm > 1e-6
+        a, d, norm = a[ok], d[ok], norm[ok]
+        if len(a) == 0:
+            break
+        n = np.column_stack([-d[:, 1], d[:, 0]]) / norm[:, None]
+        dist = np.abs(np.einsum("tk,tnk->tn", n, p[None, :, :] - a[:, None, :]))
+        support = (dist < cfg.inlier_m).sum(axis=1)
+        best = int(np.argmax(support))
+        inl = remaining[dist[best] < cfg.inlier_m]
+        if len(inl) < cfg.min_points:
+            break
+        line = _fit(pts, cov, inl)
+        # Refit on the points of the refined line, then keep its longest gap-free run.
+        inl = remaining[np.abs(line.distances(p)) < cfg.inlier_m]
+        if len(inl) < 2:
+            break
+        line = _fit(pts, cov, inl)
+        along = pts[inl] @ np.array([-math.sin(line.alpha), math.cos(line.alpha)])
+        run = inl[_largest_run(along, cfg.max_gap_m)]
+        remaining = np.setdiff1d(remaining, run)
+        if len(run) < 2:
+            continue
+        line = _fit(pts, cov, run)
+        if _accept(line, cfg):
+            out.append(Segment(line, run))
+    return merge_collinear(pts, cov, out, cfg)
+
+
+def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig) -> list[Segment]:
+    """Lines in ordered points (N, 2), e.g. by bearing around the robot."""
+    pieces: list[np.ndarray] = []
+    stack = [np.arange(len(pts))]
+    while stack:
+        idx = stack.pop()
+        if len(idx) < 2:
+            continue
+        a, b = pts[idx[0]], pts[idx[-1]]
+        d = b - a
+        norm = math.hypot(d[0], d[1])
+        if norm < 1e-9:
+            dist = np.hypot(*(pts[idx] - a).T)
+        else:
+            dist = np.abs((pts[idx] - a) @ np.array([-d[1], d[0]]) / norm)
+        k = int(np.argmax(dist))
+        step = np.hypot(*np.diff(pts[idx], axis=0).T)
+        if dist[k] > cfg.split_m and 0 < k < len(idx) - 1:
+            stack.extend([idx[: k + 1], idx[k:]])
+        elif np.any(step > cfg.max_gap_m):
+            cut = int(np.argmax(step)) + 1
+            stack.extend([idx[:cut], idx[cut:]])
+        else:
+            pieces.append(idx)
+    segments = [Segment(_fit(pts, cov, idx), idx) for idx in pieces if len(idx) >= 2]
+    merged = merge_collinear(pts, cov, segments, cfg)
+    return [s for s in merged if _accept(s.line, cfg)]
+
+
+def _mahalanobis2(a: Line, b: Line) -> float:
+    v = np.array([wrap_angle(a.alpha - b.alpha), a.r - b.r])
+    S = a.cov + b.cov
+    return float(v @ np.linalg.solve(S, v))
+
+
+def merge_collinear(
+    pts: np.ndarray, cov: np.ndarray | None, segments: list[Segment], cfg: SegmentConfig
+) -> list[Segment]:
+    """Join pairs whose (alpha, r) agree within ``merge_chi2`` and whose extents touch."""
+    segs = list(segments)
+    merged = True
+    while merged and len(segs) > 1:
+        merged = False
+        for i in range(len(segs)):
+            for j in range(i + 1, len(segs)):
+                a, b = segs[i].line, segs[j].line
+                gap = max(a.t0, b.t0) - min(a.t1, b.t1)
+                if gap > cfg.max_gap_m or _mahalanobis2(a, b) > cfg.merge_chi2:
+                    continue
+                idx = np.union1d(segs[i].indices, segs[j].indices)
+                segs[i] = Segment(_fit(pts, cov, idx), idx)
+                del segs[j]
+                merged = True
+                break
+            if merged:
+                break
+    return segs

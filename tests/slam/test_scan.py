@@ -1,0 +1,57 @@
+"""Sonar points in the base frame and the odometry-registered scan buffer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.simulator import DriveConfig, SimConfig, Simulator
+from slam.odometry import Odometry, OdometryConfig
+from slam.scan import ScanBuffer, ScanConfig, sonar_points
+
+
+def test_point_on_the_beam_axis_with_cone_uncertainty(robot):
+    ranges = np.full(16, np.inf)
+    ranges[3] = 0.8
+    pts, cov, idx = sonar_points(ranges, robot.sonar_xy, robot.sonar_yaw, 0.01, 30.0)
+    assert list(idx) == [3]
+    yaw = math.radians(10)
+    assert pts[0] == pytest.approx(
+        robot.sonar_xy[3] + 0.8 * np.array([math.cos(yaw), math.sin(yaw)])
+    )
+    along = np.array([math.cos(yaw), math.sin(yaw)])
+    across = np.array([-math.sin(yaw), math.cos(yaw)])
+    assert along @ cov[0] @ along == pytest.approx(0.01**2)
+    assert across @ cov[0] @ across == pytest.approx((0.8 * math.radians(30) / math.sqrt(12)) ** 2)
+
+
+def test_buffer_registers_points_by_odometry_and_forgets_by_distance(small_room, robot):
+    sim = Simulator(
+        small_room,
+        robot,
+        SimConfig(drive=DriveConfig(latency_steps=0)),
+        np.random.default_rng(0),
+        start_pose=np.array([1.0, 0.8, 0.0]),
+    )
+    frame = sim.reset()
+    odo = Odometry(robot, OdometryConfig(), frame.true_pose)
+    odo.update(frame.wheel_angles)
+    buf = ScanBuffer(ScanConfig(length_m=1.0), robot.sonar_xy, robot.sonar_yaw)
+    for _ in range(60):  # 60 x 5 cm x ... drive east along the south wall
+        frame = sim.step(np.array([5.0, 5.0]))
+        odo.update(frame.wheel_angles)
+        buf.add(odo.pose, odo.cov, frame.sonar_ranges)
+    pts, cov, order = buf.points(odo.pose, odo.cov)
+    # Noise-free drive: every point of the south wall (y = 0) maps onto it exactly.
+    world = frame.true_pose
+    c, s = math.cos(world[2]), math.sin(world[2])
+    wy = world[1] + s * pts[:, 0] + c * pts[:, 1]
+    south = wy < 0.3
+    assert south.sum() > 20 and np.allclose(wy[south], 0.0, atol=1e-6)
+    # Only about the last metre of travel is kept (60 steps of 2.4 cm = 1.46 m driven).
+    assert order.max() - order.min() + 1 <= 1.0 / (5.0 * 0.0975 * 0.05) + 2
+    # Older points carry more odometry drift.
+    first, last = order == order.min(), order == order.max()
+    assert np.trace(cov[first][0]) >= np.trace(cov[last][0]) - 1e-12
