@@ -58,6 +58,17 @@ def sonar_points(
     return pts, cov, idx
 
 
+@dataclass(frozen=True)
+class BufferPoints:
+    """Buffered points in the current base frame: positions (N, 2) [m], covariances
+    (N, 2, 2) [m^2], capture order (N,) (0 = oldest reading kept) and sonar index (N,)."""
+
+    pts: np.ndarray
+    cov: np.ndarray
+    order: np.ndarray
+    sonar: np.ndarray
+
+
 @dataclass
 class _Entry:
     pose: np.ndarray  # odometry pose at capture
@@ -125,7 +136,7 @@ class ScanBuffer:
             return np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=int)
         inv = geo.inverse(np.asarray(odom_pose, float))
         R_now = geo.rot2(-odom_pose[2])
-        pts, covs, order = [], [], []
+        pts, covs, order, sonar = [], [], [], []
         for k, e in enumerate(self._entries):
             p = geo.transform_points(inv, e.pts_odom)
             R = geo.rot2(e.pose[2] - odom_pose[2])  # capture base frame -> current base frame
@@ -141,4 +152,7 @@ class ScanBuffer:
             pts.append(p)
             covs.append(c)
             order.append(np.full(len(p), k))
-        return np.vstack(pts), np.concatenate(covs), np.concatenate(order)
+            sonar.append(e.sonar)
+        return BufferPoints(
+            np.vstack(pts), np.concatenate(covs), np.concatenate(order), np.concatenate(sonar)
+        )

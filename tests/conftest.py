@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-# Property tests draw the same examples on every run, so CI and laptops agree.
-settings.register_profile("repeatable", derandomize=True, deadline=None)
-settings.load_profile("repeatable")
-
 from sim.compiled import compile_scene
 from sim.robot import p3dx
 from sim.scene import load_scene, parse_scene
+
+# Property tests draw the same examples on every run, so CI and laptops agree.
+settings.register_profile("repeatable", derandomize=True, deadline=None)
+settings.load_profile("repeatable")
 
 
 def _scene_dict(**extra) -> dict:

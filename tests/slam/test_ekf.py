@@ -19,7 +19,10 @@ from slam.odometry import OdometryConfig
 WALLS = [MapLine(-math.pi / 2, 0.0, "partition"), MapLine(math.pi, 0.0, "east wall")]
 
 
-def _obs(pose, m: MapLine, rng=None, sigma=(math.radians(1.0), 0.01), bias=(0.0, 0.0)):
+SIGMA = (math.radians(1.0), 0.01)
+
+
+def _obs(pose, m: MapLine, rng=None, sigma=SIGMA, bias=(0.0, 0.0)):
     z, _ = predict_line(pose, m)
     if rng is not None:
         z = z + np.asarray(sigma) * rng.standard_normal(2)
@@ -56,7 +59,7 @@ def test_two_orthogonal_walls_localise_the_pose(robot):
     truth = np.array([4.275, 3.425, math.radians(-45)])
     rng = np.random.default_rng(0)
     ekf = LineEKF(
-        truth + [0.3, -0.2, 0.1],
+        truth + np.array([0.3, -0.2, 0.1]),
         np.diag([0.3**2, 0.3**2, 0.15**2]),
         robot,
         OdometryConfig(),

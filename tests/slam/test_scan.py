@@ -43,13 +43,15 @@ def test_buffer_registers_points_by_odometry_and_forgets_by_distance(small_room,
         frame = sim.step(np.array([5.0, 5.0]))
         odo.update(frame.wheel_angles)
         buf.add(odo.pose, odo.cov, frame.sonar_ranges)
-    pts, cov, order = buf.points(odo.pose, odo.cov)
-    # Noise-free drive: every point of the south wall (y = 0) maps onto it exactly.
+    bp = buf.points(odo.pose, odo.cov)
+    pts, cov, order = bp.pts, bp.cov, bp.order
+    # Noise-free drive: the right side sonars (US8, US9 at -90 deg) see the south wall (y = 0)
+    # at normal incidence, so their axis points map onto it exactly.
     world = frame.true_pose
     c, s = math.cos(world[2]), math.sin(world[2])
     wy = world[1] + s * pts[:, 0] + c * pts[:, 1]
-    south = wy < 0.3
-    assert south.sum() > 20 and np.allclose(wy[south], 0.0, atol=1e-6)
+    side = np.isin(bp.sonar, [7, 8])
+    assert side.sum() > 20 and np.allclose(wy[side], 0.0, atol=1e-6)
     # Only about the last metre of travel is kept (60 steps of 2.4 cm = 1.46 m driven).
     assert order.max() - order.min() + 1 <= 1.0 / (5.0 * 0.0975 * 0.05) + 2
     # Older points carry more odometry drift.
