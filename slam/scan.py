@@ -67,6 +67,10 @@ class BufferPoints:
     cov: np.ndarray
     order: np.ndarray
     sonar: np.ndarray
+    sensor_xy: np.ndarray  # (N, 2) where the sonar was when it fired, current base frame
+    sensor_yaw: np.ndarray  # (N,) its beam direction then, current base frame
+    ranges: np.ndarray  # (N,) the readings [m]
+    drift_var: np.ndarray  # (N,) odometry position variance added since capture [m^2]
 
 
 @dataclass
@@ -127,32 +131,59 @@ class ScanBuffer:
         ):
             self._entries.popleft()
 
-    def points(
-        self, odom_pose: np.ndarray, odom_cov: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All buffered points in the current base frame (N, 2), their covariances (N, 2, 2)
-        including the odometry drift since each was taken, and the capture order (N,)."""
+    def points(self, odom_pose: np.ndarray, odom_cov: np.ndarray) -> BufferPoints:
+        """All buffered points in the current base frame, with covariances that include the
+        odometry drift since each was taken, and where each sonar was when it fired."""
         if not self._entries:
-            return np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=int)
-        inv = geo.inverse(np.asarray(odom_pose, float))
+            empty = np.zeros(0, dtype=int)
+            return BufferPoints(
+                np.zeros((0, 2)),
+                np.zeros((0, 2, 2)),
+                empty,
+                empty,
+                np.zeros((0, 2)),
+                np.zeros(0),
+                np.zeros(0),
+                np.zeros(0),
+            )
+        odom_pose = np.asarray(odom_pose, dtype=float)
+        inv = geo.inverse(odom_pose)
         R_now = geo.rot2(-odom_pose[2])
-        pts, covs, order, sonar = [], [], [], []
+        out: dict[str, list] = {
+            k: [] for k in ("pts", "cov", "order", "sonar", "sxy", "syaw", "rng", "drift")
+        }
         for k, e in enumerate(self._entries):
             p = geo.transform_points(inv, e.pts_odom)
-            R = geo.rot2(e.pose[2] - odom_pose[2])  # capture base frame -> current base frame
+            capture = geo.compose(inv, e.pose)  # capture base frame in the current base frame
+            R = geo.rot2(capture[2])
             c = R[None] @ e.cov_base @ R.T[None]
-            # Drift since capture, position part only, rotated into the current base frame;
-            # the heading part moves far points more, which the lever term adds.
+            # Drift since capture: its position part rotated into the current base frame, and
+            # its heading part, which turns the old points about the robot's current position
+            # (an error in the relative heading rotates them about it).
             d_cov = np.asarray(odom_cov) - e.cov
             d_pos = R_now @ d_cov[:2, :2] @ R_now.T
             var_th = max(float(d_cov[2, 2]), 0.0)
-            lever = p - geo.transform_points(inv, e.pose[None, :2])
+            lever = p
             perp = np.column_stack([-lever[:, 1], lever[:, 0]])
             c = c + d_pos[None] + var_th * perp[:, :, None] * perp[:, None, :]
-            pts.append(p)
-            covs.append(c)
-            order.append(np.full(len(p), k))
-            sonar.append(e.sonar)
+            out["pts"].append(p)
+            out["cov"].append(c)
+            out["order"].append(np.full(len(p), k))
+            out["sonar"].append(e.sonar)
+            out["sxy"].append(geo.transform_points(capture, self._xy[e.sonar]))
+            out["syaw"].append(capture[2] + self._yaw[e.sonar])
+            out["rng"].append(e.ranges)
+            out["drift"].append(
+                max(0.5 * float(np.trace(d_pos)), 0.0) + var_th * np.sum(lever**2, axis=1)
+            )
+        cat = {k: np.concatenate(v) for k, v in out.items()}
         return BufferPoints(
-            np.vstack(pts), np.concatenate(covs), np.concatenate(order), np.concatenate(sonar)
+            cat["pts"],
+            cat["cov"],
+            cat["order"],
+            cat["sonar"],
+            cat["sxy"],
+            cat["syaw"],
+            cat["rng"],
+            cat["drift"],
         )

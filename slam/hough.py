@@ -1,0 +1,115 @@
+"""Sonar wall extraction by a Hough vote over wall normals (Tardós et al., IJRR 2002).
+
+A sonar return says "the closest surface point in my cone is at range r". If a planar wall's
+normal lies inside the cone, that closest point is the foot of the normal, so the wall is the
+line with normal angle phi and distance rho = s . n(phi) + r from the base origin, for the
+sensor position s. Each return therefore votes, for every phi inside its cone, for the line
+tangent to its arc at bearing phi. The returns of one wall, taken from several sensor poses,
+agree only at the wall's true (phi, rho); returns of walls seen obliquely (normal outside the
+cone) spread their votes and never pile up.
+
+A peak's supporting returns are those whose cone contains the peak normal and whose tangent
+line lies within ``support_m`` of the peak; their tangent points s + r n(phi) lie on the wall,
+without the bias of putting every echo on the beam axis, and are refined by the weighted polar
+fit of ``slam.lines`` (range noise across the wall, odometry drift).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from sim.geometry import wrap_angle
+from slam.lines import fit_line
+from slam.scan import BufferPoints
+from slam.segment import Segment, SegmentConfig, _largest_run, merge_collinear
+
+
+class HoughConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    phi_step_deg: float = Field(1.0, gt=0)
+    rho_step_m: float = Field(0.01, gt=0)
+    rho_max_m: float = Field(6.0, gt=0)
+    cone_half_angle_deg: float = Field(15.0, gt=0, lt=90)
+    support_m: float = Field(0.025, gt=0, description="tangent line within this of the peak")
+    sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per return")
+
+
+def _votes(bp: BufferPoints, cfg: HoughConfig, phi_offsets: np.ndarray):
+    phi = bp.sensor_yaw[:, None] + phi_offsets[None, :]
+    rho = (
+        bp.sensor_xy[:, 0, None] * np.cos(phi)
+        + bp.sensor_xy[:, 1, None] * np.sin(phi)
+        + bp.ranges[:, None]
+    )
+    flip = rho < 0
+    phi = np.where(flip, phi + math.pi, phi)
+    rho = np.abs(rho)
+    n_phi = round(360.0 / cfg.phi_step_deg)
+    i = np.floor((np.degrees(wrap_angle(phi)) + 180.0) / cfg.phi_step_deg).astype(int) % n_phi
+    j = np.floor(rho / cfg.rho_step_m).astype(int)
+    return i, j, n_phi, round(cfg.rho_max_m / cfg.rho_step_m)
+
+
+def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> list[Segment]:
+    """Walls in a sonar buffer; segments index the buffer's returns."""
+    if len(bp.ranges) < seg.min_points:
+        return []
+    half = math.radians(hough.cone_half_angle_deg)
+    step = math.radians(hough.phi_step_deg)
+    offsets = np.arange(-half, half + 1e-9, step)
+    i, j, n_phi, n_rho = _votes(bp, hough, offsets)
+    acc = np.zeros((n_phi, n_rho), dtype=np.float32)
+    ok = j < n_rho
+    np.add.at(acc, (i[ok], j[ok]), 1.0)
+    active = np.ones(len(bp.ranges), dtype=bool)
+    tangents = np.zeros((len(bp.ranges), 2))
+    out: list[Segment] = []
+    while len(out) < seg.max_lines and active.sum() >= seg.min_points:
+        # A 3 x 3 box filter merges votes split across neighbouring cells (wrapping in phi).
+        padded = np.vstack([acc[-1:], acc, acc[:1]])
+        smooth = cv2.blur(padded, (3, 3), borderType=cv2.BORDER_CONSTANT)[1:-1]
+        pi, pj = np.unravel_index(int(np.argmax(smooth)), smooth.shape)
+        if smooth[pi, pj] * 9 < seg.min_points:
+            break
+        phi_pk = -math.pi + (pi + 0.5) * step
+        rho_pk = (pj + 0.5) * hough.rho_step_m
+        n = np.array([math.cos(phi_pk), math.sin(phi_pk)])
+        # A return supports the line if the line's normal, pointing from the sonar to the
+        # wall, lies in its cone and its tangent line is the peak's. That normal is n, or -n
+        # when the base origin lies beyond the wall (then the vote was flipped).
+        sn = bp.sensor_xy @ n
+        fwd = (np.abs(wrap_angle(phi_pk - bp.sensor_yaw)) <= half + step) & (
+            np.abs(sn + bp.ranges - rho_pk) < hough.support_m
+        )
+        bwd = (np.abs(wrap_angle(phi_pk + math.pi - bp.sensor_yaw)) <= half + step) & (
+            np.abs(sn - bp.ranges - rho_pk) < hough.support_m
+        )
+        idx = np.nonzero(active & (fwd | bwd))[0]
+        if len(idx) == 0:
+            # Only smoothing made this a peak: clear its neighbourhood and look again.
+            acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0.0
+            continue
+        # Retire these returns' votes, so the next peak is another wall.
+        np.add.at(acc, (i[idx][ok[idx]], j[idx][ok[idx]]), -1.0)
+        active[idx] = False
+        side = np.where(fwd[idx], 1.0, -1.0)[:, None]
+        pts = bp.sensor_xy[idx] + side * bp.ranges[idx, None] * n
+        along = pts @ np.array([-n[1], n[0]])
+        run = _largest_run(along, seg.max_gap_m)
+        idx, pts, side = idx[run], pts[run], side[run]
+        if len(idx) < seg.min_points:
+            continue
+        cov = (hough.sigma_range_m**2 * n[:, None] * n[None, :])[None] + (
+            bp.drift_var[idx, None, None] + 1e-6
+        ) * np.eye(2)[None]
+        line = fit_line(pts, cov)
+        if line.length >= seg.min_length_m:
+            out.append(Segment(line, idx))
+            tangents[idx] = pts
+    # Merging refits on raw points: each return's tangent point on its own wall.
+    return merge_collinear(tangents, None, out, seg) if len(out) > 1 else out

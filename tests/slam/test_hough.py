@@ -1,0 +1,71 @@
+"""The sonar Hough extractor on simulated returns: accuracy and comparison with RANSAC."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim import geometry as geo
+from sim.simulator import DriveConfig, SimConfig, Simulator
+from sim.sonar import SonarConfig
+from slam.hough import HoughConfig, hough_lines
+from slam.lines import line_in_frame
+from slam.odometry import Odometry, OdometryConfig
+from slam.scan import ScanBuffer, ScanConfig
+from slam.segment import SegmentConfig, ransac
+
+
+def _drive_along_partition(advrob, robot, seed):
+    """Drive east 0.6 m south of the partition (face y = 0.197), ideal drive, noisy sonar."""
+    cfg = SimConfig(
+        drive=DriveConfig(latency_steps=0),
+        sonar=SonarConfig(profile="coppeliasim", sigma_range_m=0.005),
+    )
+    sim = Simulator(
+        advrob,
+        robot,
+        cfg,
+        np.random.default_rng(seed),
+        start_pose=np.array([-3.0, 0.197 - 0.6, 0.0]),
+    )
+    frame = sim.reset()
+    odo = Odometry(robot, OdometryConfig(k_r_m=1e-6, k_l_m=1e-6), frame.true_pose)
+    odo.update(frame.wheel_angles)
+    buf = ScanBuffer(ScanConfig(length_m=3.0), robot.sonar_xy, robot.sonar_yaw)
+    for _ in range(80):
+        frame = sim.step(np.array([5.0, 5.0]))
+        odo.update(frame.wheel_angles)
+        buf.add(odo.pose, odo.cov, frame.sonar_ranges)
+    return buf.points(odo.pose, odo.cov), frame.true_pose
+
+
+def test_hough_finds_the_partition_to_a_centimetre_and_a_degree(advrob, robot):
+    errors = []
+    for seed in range(5):
+        bp, truth = _drive_along_partition(advrob, robot, seed)
+        segs = hough_lines(bp, HoughConfig(), SegmentConfig(min_points=20))
+        walls = [line_in_frame(s.line, truth) for s in segs]
+        best = min(walls, key=lambda w: abs(geo.wrap_angle(w[0] - math.pi / 2)))
+        errors.append((geo.wrap_angle(best[0] - math.pi / 2), best[1] - 0.197))
+        assert max(s.line.n_points for s in segs) >= 20
+    err = np.array(errors)
+    assert np.max(np.abs(np.degrees(err[:, 0]))) < 1.0
+    assert np.max(np.abs(err[:, 1])) < 0.01
+
+
+def test_axis_points_bias_ransac_but_not_the_hough_vote(advrob, robot):
+    bp, truth = _drive_along_partition(advrob, robot, 0)
+    hough = hough_lines(bp, HoughConfig(), SegmentConfig(min_points=20))
+    rs = ransac(bp.pts, bp.cov, SegmentConfig(min_points=20), np.random.default_rng(0))
+
+    def partition_r(segs):
+        walls = [line_in_frame(s.line, truth) for s in segs]
+        return min(
+            (w for w in walls if abs(geo.wrap_angle(w[0] - math.pi / 2)) < 0.1),
+            key=lambda w: abs(w[1] - 0.197),
+        )[1]
+
+    assert abs(partition_r(hough) - 0.197) < abs(partition_r(rs) - 0.197)
+    # RANSAC also reports smear lines parallel to the wall, closer to the robot.
+    assert len(rs) > len(hough)
