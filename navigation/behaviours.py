@@ -185,3 +185,21 @@ class DoorPass:
         heading_err = wrap_angle(float(pose[2] - self.heading))
         omega = float(np.clip(-2.5 * lateral - 2.0 * heading_err, -0.8, 0.8))
         return Output(self.speed, omega)
+
+
+class ApproachWall:
+    """Drive straight ahead at ``speed`` until a front sonar reads less than ``distance_m``."""
+
+    def __init__(self, distance_m: float, speed: float = 0.25):
+        self.distance = distance_m
+        self.speed = speed
+
+    def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> Output:
+        front = float(np.min(ranges[list(FRONT)]))
+        if front < self.distance:
+            return Output(0.0, 0.0, True, [("wall_reached", f"wall ahead at {front:.2f} m")])
+        # Slow down over the last 0.3 m.
+        v = self.speed * min(1.0, max(0.3, (front - self.distance) / 0.3)) if front < 1.5 else (
+            self.speed)
+        return Output(v, 0.0)
+

@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from navigation.behaviours import DoorPass, Output, ScanTurn, WallFollow
+from navigation.behaviours import ApproachWall, DoorPass, Output, ScanTurn, WallFollow
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
 from navigation.dwa import DWAConfig, DynamicWindow
 from navigation.kinematics import saturate_wheels, wheel_command
@@ -106,7 +106,8 @@ class Task:
     timeout_s: float = 120.0
     door: Doorway | None = None
     scan_rad: float = 0.0
-    wall: tuple[str, float, float] | None = None  # side, distance, length
+    wall: tuple[str, float, float, bool] | None = None  # side, distance, length, until corner
+    approach_m: float = 0.0
 
 
 class _Escape:
@@ -139,14 +140,11 @@ class Navigator:
         cfg: NavigationConfig,
         extent: tuple[float, float, float, float],
         dt: float,
-        bootstrap: str | None = None,
     ):
         self.robot = robot
         self.cfg = cfg
         self.dt = dt
-        self.tasks = (
-            [Task("scan", "bootstrap_scan", scan_rad=2 * math.pi)] if bootstrap else []
-        ) + tasks
+        self.tasks = tasks
         self.outcomes = [StepOutcome(t.name, t.kind) for t in self.tasks]
         self.posture = PostureController(posture, robot.axle_offset_m)
         self.memory = EchoMemory(
@@ -218,12 +216,15 @@ class Navigator:
                 speed=self.cfg.door_speed_m_s,
             )
             self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)
-        elif task.kind == "scan":
+        elif task.kind in ("scan", "turn"):
             self._behaviour = ScanTurn(task.scan_rad)
+        elif task.kind == "approach":
+            self._behaviour = ApproachWall(task.approach_m, self.cfg.wall_follow_speed_m_s)
         elif task.kind == "wall_follow":
-            side, dist, length = task.wall
+            side, dist, length, until_corner = task.wall
             self._behaviour = WallFollow(
-                side, dist, length, self.robot.sonar_xy, self.cfg.wall_follow_speed_m_s
+                side, dist, length, self.robot.sonar_xy, self.cfg.wall_follow_speed_m_s,
+                stop_at_corner=until_corner,
             )
         events.append(
             Event(

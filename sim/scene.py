@@ -276,15 +276,33 @@ class ScanStep(_Strict):
 
 
 class WallFollowStep(_Strict):
-    """Follow the wall on one side at a set distance for a length of travel."""
+    """Follow the wall on one side at a set distance for a length of travel (or to the first
+    corner with ``until_corner``)."""
 
     wall_follow: Literal["left", "right"]
     distance_m: PositiveFloat = 0.4
     length_m: PositiveFloat = 3.0
+    until_corner: bool = False
     timeout_s: PositiveFloat | None = None
 
 
-MissionStep = str | GoalStep | DoorStep | ScanStep | WallFollowStep
+class TurnStep(_Strict):
+    """Turn in place by an angle (positive = counter-clockwise)."""
+
+    turn_deg: float
+
+
+class ApproachWallStep(_Strict):
+    """Drive straight ahead until the front sonars see something this close."""
+
+    approach_wall_m: PositiveFloat
+    timeout_s: PositiveFloat | None = None
+
+
+MissionStep = (
+    str | GoalStep | DoorStep | ScanStep | WallFollowStep | TurnStep | ApproachWallStep
+)
+BootstrapStep = ScanStep | WallFollowStep | TurnStep | ApproachWallStep
 
 
 class Mission(_Strict):
@@ -292,10 +310,14 @@ class Mission(_Strict):
 
     name: str
     description: str = ""
-    bootstrap: Literal["scan_turn"] | None = None
+    bootstrap: list[BootstrapStep] = Field(
+        default_factory=list,
+        description="behaviours run from the start, before F0 is known, until the corner of "
+        "F0 is found; without them the start pose is taken as known in F0",
+    )
     steps: list[MissionStep] = Field(min_length=1)
 
-    def normalised_steps(self) -> list[GoalStep | DoorStep | ScanStep | WallFollowStep]:
+    def normalised_steps(self) -> list:
         return [GoalStep(goal=s) if isinstance(s, str) else s for s in self.steps]
 
 

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
+from slam.localizer import LocalizerConfig
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.simulator import DriveConfig, SimConfig
@@ -74,6 +75,7 @@ class RunConfig(_Strict):
     sim: SimConfig = Field(default_factory=_default_sim)
     controller: PostureConfig = Field(default_factory=_default_controller)
     navigation: NavigationConfig = NavigationConfig()
+    localisation: LocalizerConfig = LocalizerConfig()
     log: LogConfig = LogConfig()
 
 

@@ -66,6 +66,33 @@ def _corner_pose(
     return geo.inverse(f0)
 
 
+def orthogonalise(a: Line, b: Line) -> tuple[Line, Line]:
+    """Make two nearly orthogonal walls exactly orthogonal: the wall with the smaller angle
+    variance keeps its direction; the other is turned to 90 deg from it about its end next
+    to the corner.
+
+    The better-known direction usually belongs to the wall seen most recently: the other's
+    points were registered over a longer stretch of odometry, which bends them, least so near
+    the corner, where the robot saw them last.
+    """
+    good, bad = (a, b) if a.cov[0, 0] <= b.cov[0, 0] else (b, a)
+    turns = [good.alpha + math.pi / 2, good.alpha - math.pi / 2]
+    alpha = min(turns, key=lambda t: abs(geo.wrap_angle(t - bad.alpha)))
+    q = intersect((a.alpha, a.r), (b.alpha, b.r))
+    ends = bad.endpoints()
+    mid = ends[np.argmin(np.hypot(*(ends - q).T))]
+    n = np.array([math.cos(alpha), math.sin(alpha)])
+    r = float(mid @ n)
+    if r < 0:
+        alpha, r = alpha + math.pi, -r
+    alpha = geo.wrap_angle(alpha)
+    cov = np.diag([good.cov[0, 0], bad.cov[1, 1]])
+    along = np.array([-math.sin(alpha), math.cos(alpha)])
+    t = sorted(float(p @ along) for p in bad.endpoints())
+    turned = Line(alpha, r, cov, bad.n_points, t[0], t[1])
+    return (good, turned) if good is a else (turned, good)
+
+
 def find_corner(
     lines: list[Line], angle_tol_deg: float = 5.0, meet_m: float = 0.3
 ) -> Corner | None:
@@ -84,6 +111,7 @@ def find_corner(
             q = intersect((a.alpha, a.r), (b.alpha, b.r))
             if any(np.min(np.hypot(*(line.endpoints() - q).T)) > meet_m for line in (a, b)):
                 continue
+            a, b = orthogonalise(a, b)
             for x_wall, y_wall in ((a, b), (b, a)):
                 f0 = _frame(x_wall, y_wall)
                 if f0 is None:

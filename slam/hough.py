@@ -55,6 +55,15 @@ def _votes(bp: BufferPoints, cfg: HoughConfig, phi_offsets: np.ndarray):
     return i, j, n_phi, round(cfg.rho_max_m / cfg.rho_step_m)
 
 
+def _peak(acc: np.ndarray) -> tuple[int, int, float]:
+    """The strongest cell and the votes in its 3 x 3 neighbourhood (wrapping in phi): a
+    wall's votes fall into one cell or its neighbours."""
+    i, j = np.unravel_index(int(np.argmax(acc)), acc.shape)
+    n_phi = acc.shape[0]
+    rows = [(i - 1) % n_phi, i, (i + 1) % n_phi]
+    return int(i), int(j), float(acc[rows, max(j - 1, 0): j + 2].sum())
+
+
 def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> list[Segment]:
     """Walls in a sonar buffer; segments index the buffer's returns."""
     if len(bp.ranges) < seg.min_points:
@@ -69,12 +78,11 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
     active = np.ones(len(bp.ranges), dtype=bool)
     tangents = np.zeros((len(bp.ranges), 2))
     out: list[Segment] = []
-    while len(out) < seg.max_lines and active.sum() >= seg.min_points:
-        # A 3 x 3 box filter merges votes split across neighbouring cells (wrapping in phi).
-        padded = np.vstack([acc[-1:], acc, acc[:1]])
-        smooth = cv2.blur(padded, (3, 3), borderType=cv2.BORDER_CONSTANT)[1:-1]
-        pi, pj = np.unravel_index(int(np.argmax(smooth)), smooth.shape)
-        if smooth[pi, pj] * 9 < seg.min_points:
+    for _ in range(4 * seg.max_lines):
+        if len(out) >= seg.max_lines or active.sum() < seg.min_points:
+            break
+        pi, pj, strength = _peak(acc)
+        if strength < seg.min_points:
             break
         phi_pk = -math.pi + (pi + 0.5) * step
         rho_pk = (pj + 0.5) * hough.rho_step_m

@@ -13,9 +13,15 @@ Entity layout of ``run.rrd`` (timelines ``step`` (sequence) and ``sim_time`` (se
     /world/F0/truth/robot        the true pose (transform); footprint and sonar cones below it,
                                  cones coloured by hit / no echo, hit points in the base frame
     /world/F0/truth/path/cNNN    the true path, in chunks so the file grows linearly
+    /world/F0/ekf/pose           the EKF estimate (arrow) and its 2-sigma position ellipse
+    /world/F0/ekf/path/cNNN      the estimated path; /world/F0/odometry/path/cNNN dead reckoning
+    /world/F0/scan               the scan buffer's points, at each line extraction
+    /world/F0/lines              the walls extracted then; /world/F0/line_map the line map
     /metrics/wheel_cmd           commanded wheel speeds [rad/s] (left, right)
     /metrics/goal_distance       distance to the current goal [m]
-    /log                         events (goal reached, timeout, collision)
+    /metrics/position_error      |EKF - truth| [m] and the 2-sigma bound (sqrt of 4 x trace)
+    /metrics/nis                 normalised innovation squared of each line update
+    /log                         events (steps, goals, F0 found, new walls, collisions)
 """
 
 from __future__ import annotations
@@ -38,6 +44,36 @@ _COL_TRUTH = (255, 90, 70)
 _COL_HIT = (255, 170, 0)
 _COL_NO_ECHO = (110, 110, 110)
 _COL_F0 = (230, 60, 230)
+_COL_EKF = (70, 200, 255)
+_COL_ODOM = (200, 200, 60)
+_COL_LINE = (255, 255, 255)
+_COL_MAP = (170, 120, 255)
+
+
+class _PathLog:
+    """A growing path logged in chunks: each chunk is re-logged every ``every`` points and
+    frozen at ``_PATH_CHUNK_POINTS``, so the file grows linearly with the run."""
+
+    def __init__(self, rec, rr, entity: str, colour, every: int):
+        self._rec, self._rr, self._entity, self._colour = rec, rr, entity, colour
+        self._every = every
+        self._pts: list[np.ndarray] = []
+        self._chunk = 0
+
+    def add(self, xy) -> None:
+        self._pts.append(np.asarray(xy[:2], dtype=float))
+        if len(self._pts) % self._every == 0 or len(self._pts) >= _PATH_CHUNK_POINTS:
+            self.flush()
+
+    def flush(self) -> None:
+        if len(self._pts) < 2:
+            return
+        self._rec.log(f"{self._entity}/c{self._chunk:03d}",
+                      self._rr.LineStrips2D([np.array(self._pts)], colors=self._colour,
+                                            radii=0.01))
+        if len(self._pts) >= _PATH_CHUNK_POINTS:
+            self._chunk += 1
+            self._pts = self._pts[-1:]  # keep the path continuous across chunks
 
 
 class NullLogger:
@@ -56,6 +92,10 @@ class NullLogger:
     ) -> None: ...
 
     def goal(self, name: str, pose_f0: np.ndarray) -> None: ...
+
+    def estimate(self, pose_f0, cov_f0, true_f0, odom_f0) -> None: ...
+
+    def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None: ...
 
     def event(self, text: str, level: str = "INFO") -> None: ...
 
@@ -80,11 +120,12 @@ class RerunLogger:
         import rerun as rr
 
         self._rr = rr
-        self._path = Path(path)
+        self._file = Path(path)
         self._rec = rr.RecordingStream("advrob_sonar", recording_id=recording_id)
         self._path_every = path_every_steps
-        self._path_pts: list[np.ndarray] = []
-        self._chunk = 0
+        self._paths: dict[str, _PathLog] = {}
+        self._k = 0
+        self._map_size = -1
 
     # ---------------------------------------------------------------------------------------
     def _blueprint(self, scene: CompiledScene):
@@ -102,6 +143,8 @@ class RerunLogger:
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="/metrics/wheel_cmd", name="wheel speeds [rad/s]"),
                     rrb.TimeSeriesView(origin="/metrics/goal_distance", name="goal distance [m]"),
+                    rrb.TimeSeriesView(origin="/metrics/position_error",
+                                       name="EKF position error [m]"),
                     rrb.TextLogView(origin="/log", name="events"),
                 ),
                 column_shares=[3, 2],
@@ -111,7 +154,7 @@ class RerunLogger:
 
     def start(self, scene: CompiledScene, robot: RobotSpec, sonar_range_m: float) -> None:
         rr, rec = self._rr, self._rec
-        rec.save(str(self._path), default_blueprint=self._blueprint(scene))
+        rec.save(str(self._file), default_blueprint=self._blueprint(scene))
         rec.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         groups: dict[str, list[np.ndarray]] = {"solid": [], "seen_only": [], "unseen": []}
         for body in scene.bodies:
@@ -189,6 +232,13 @@ class RerunLogger:
         self._sonar_dir = np.column_stack([np.cos(robot.sonar_yaw), np.sin(robot.sonar_yaw)])
         rec.log("metrics/wheel_cmd", rr.SeriesLines(names=["left", "right"]), static=True)
         rec.log("metrics/goal_distance", rr.SeriesLines(names=["distance"]), static=True)
+        rec.log("metrics/position_error", rr.SeriesLines(names=["|EKF - truth|", "2 sigma"]),
+                static=True)
+        rec.log("metrics/nis", rr.SeriesLines(names=["NIS"]), static=True)
+        corners = scene.world_to_f0(np.array([[x, y, 0.0] for x in scene.bounds[:2]
+                                              for y in scene.bounds[2:]]))
+        self._extent = (corners[:, 0].min(), corners[:, 0].max(),
+                        corners[:, 1].min(), corners[:, 1].max())
 
     # ---------------------------------------------------------------------------------------
     def set_time(self, k: int, t: float) -> None:
@@ -199,6 +249,7 @@ class RerunLogger:
     def step(self, pose_f0, ranges, wheel_cmd, goal_distance) -> None:
         """The true pose in F0, the sonar ranges (S,) [m] and the wheel request [rad/s]."""
         rr, rec = self._rr, self._rec
+        self._k += 1
         rec.log(
             "world/F0/truth/robot",
             rr.Transform3D(
@@ -214,21 +265,47 @@ class RerunLogger:
         rec.log("metrics/wheel_cmd", rr.Scalars(np.asarray(wheel_cmd, dtype=float)))
         if math.isfinite(goal_distance):
             rec.log("metrics/goal_distance", rr.Scalars(goal_distance))
-        self._path_pts.append(np.asarray(pose_f0[:2], dtype=float))
-        if len(self._path_pts) % self._path_every == 0 or len(self._path_pts) >= _PATH_CHUNK_POINTS:
-            self._flush_path()
+        self._path("world/F0/truth/path", _COL_TRUTH).add(pose_f0)
 
-    def _flush_path(self) -> None:
-        if len(self._path_pts) < 2:
-            return
-        rr = self._rr
-        self._rec.log(
-            f"world/F0/truth/path/c{self._chunk:03d}",
-            rr.LineStrips2D([np.array(self._path_pts)], colors=_COL_TRUTH, radii=0.01),
-        )
-        if len(self._path_pts) >= _PATH_CHUNK_POINTS:
-            self._chunk += 1
-            self._path_pts = self._path_pts[-1:]  # keep the path continuous across chunks
+    def _path(self, entity: str, colour) -> _PathLog:
+        if entity not in self._paths:
+            self._paths[entity] = _PathLog(self._rec, self._rr, entity, colour, self._path_every)
+        return self._paths[entity]
+
+    def estimate(self, pose_f0, cov_f0, true_f0, odom_f0) -> None:
+        """The EKF pose with its 2-sigma ellipse, the error against the truth, dead reckoning."""
+        rr, rec = self._rr, self._rec
+        self._path("world/F0/ekf/path", _COL_EKF).add(pose_f0)
+        self._path("world/F0/odometry/path", _COL_ODOM).add(odom_f0)
+        if self._k % 5 == 0:
+            heading = 0.4 * np.array([math.cos(pose_f0[2]), math.sin(pose_f0[2])])
+            rec.log("world/F0/ekf/pose", rr.Arrows2D(origins=[pose_f0[:2]], vectors=[heading],
+                                                      colors=_COL_EKF, radii=0.02))
+            rec.log("world/F0/ekf/ellipse",
+                    rr.LineStrips2D([_ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0)],
+                                    colors=_COL_EKF, radii=0.008))
+            err = float(np.hypot(*(pose_f0[:2] - true_f0[:2])))
+            bound = 2.0 * math.sqrt(max(float(np.trace(cov_f0[:2, :2])), 0.0))
+            rec.log("metrics/position_error", rr.Scalars([err, bound]))
+
+    def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None:
+        """At a line extraction: the buffer points and the walls (in F0 by the estimate), and
+        the line map when it has changed."""
+        rr, rec = self._rr, self._rec
+        c, s = math.cos(pose_f0[2]), math.sin(pose_f0[2])
+        R = np.array([[c, -s], [s, c]])
+        rec.log("world/F0/scan", rr.Points2D(scan_base @ R.T + pose_f0[:2], radii=0.012,
+                                             colors=_COL_HIT))
+        segs = [ln.endpoints() @ R.T + pose_f0[:2] for ln in lines_base]
+        rec.log("world/F0/lines", rr.LineStrips2D(segs, colors=_COL_LINE, radii=0.02))
+        if len(line_map) != self._map_size:
+            self._map_size = len(line_map)
+            strips = [_clip_line(m.alpha, m.r, self._extent) for m in line_map]
+            rec.log("world/F0/line_map", rr.LineStrips2D([s for s in strips if s is not None],
+                                                         colors=_COL_MAP, radii=0.01,
+                                                         labels=[m.name for m in line_map]))
+        for v in nis:
+            rec.log("metrics/nis", rr.Scalars(v))
 
     def goal(self, name: str, pose_f0: np.ndarray) -> None:
         rr = self._rr
@@ -247,6 +324,35 @@ class RerunLogger:
         self._rec.log("log", self._rr.TextLog(text, level=level))
 
     def close(self) -> None:
-        self._flush_path()
+        for path in self._paths.values():
+            path.flush()
         self._rec.flush()
         self._rec.disconnect()
+
+
+def _ellipse(centre: np.ndarray, cov: np.ndarray, k_sigma: float, n: int = 32) -> np.ndarray:
+    """Closed polyline of the k-sigma ellipse of a 2 x 2 covariance."""
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    a = np.linspace(0.0, 2 * math.pi, n + 1)
+    unit = np.column_stack([np.cos(a), np.sin(a)]) * (k_sigma * np.sqrt(np.maximum(vals, 0)))
+    return centre + unit @ vecs.T
+
+
+def _clip_line(alpha: float, r: float, extent) -> np.ndarray | None:
+    """The part of the line (alpha, r) inside the box ``extent`` [xmin, xmax, ymin, ymax]."""
+    n = np.array([math.cos(alpha), math.sin(alpha)])
+    d = np.array([-n[1], n[0]])
+    foot = r * n
+    xmin, xmax, ymin, ymax = extent
+    t_lo, t_hi = -1e9, 1e9
+    for k, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
+        if abs(d[k]) < 1e-12:
+            if not lo <= foot[k] <= hi:
+                return None
+            continue
+        t0, t1 = sorted(((lo - foot[k]) / d[k], (hi - foot[k]) / d[k]))
+        t_lo, t_hi = max(t_lo, t0), min(t_hi, t1)
+    if t_lo >= t_hi:
+        return None
+    return np.array([foot + t_lo * d, foot + t_hi * d])
+

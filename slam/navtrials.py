@@ -104,7 +104,7 @@ def run_trial(
 ) -> TrialResult:
     """Drive from the trial's start to its goal with ``cfg``'s navigator (true pose)."""
     task = Task("goal", "goal", pose=trial.goal_f0, timeout_s=timeout_s)
-    prepared = pipeline.Prepared(scene, [task], None, trial.start_world)
+    prepared = pipeline.Prepared(scene, [task], [], trial.start_world)
     cfg = cfg.model_copy(update={"seed": seed, "duration_s": timeout_s + 1.0})
     result = pipeline.run(cfg, prepared=prepared)
     outcome = result.outcomes[0]

@@ -1,8 +1,15 @@
-"""The whole run, wired in one place: backend -> pose -> navigator -> wheels -> logger.
+"""The whole run, wired in one place: backend -> localiser -> navigator -> wheels -> logger.
 
 ``run(cfg, logger)`` simulates a mission and returns a ``RunResult``; ``write_outputs`` puts
-the result in a run folder. Each step of the loop is one call. For now the navigator uses the
-simulator's true pose (the "oracle"); the estimators take its place in later stages.
+the result in a run folder. Each control period:
+
+1. the localiser takes the encoders and the sonar ranges (odometry, scan buffer, wall lines,
+   the F0 corner while bootstrapping, then the EKF);
+2. the navigator takes a pose (the EKF estimate by default; the true pose as an oracle, or
+   dead reckoning) and the ranges, and returns wheel speeds: the mission's bootstrap
+   behaviours run in the odometry frame until F0 is found, then the mission's steps in F0;
+3. the backend applies the wheel speeds and returns the next frame;
+4. everything is logged; the true pose is used only for evaluation.
 """
 
 from __future__ import annotations
@@ -10,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,17 +26,27 @@ from tqdm import tqdm
 from navigation.navigator import Doorway, Navigator, StepOutcome, Task
 from sim import geometry as geo
 from sim.compiled import CompiledScene, compile_scene
-from sim.scene import DoorStep, GoalStep, Mission, ScanStep, load_scene, resolve_scene_path
+from sim.scene import (
+    ApproachWallStep,
+    DoorStep,
+    GoalStep,
+    ScanStep,
+    TurnStep,
+    load_scene,
+    resolve_scene_path,
+)
 from sim.simulator import Simulator
+from slam import metrics as mx
 from slam.config import ConfigError, RunConfig, dump_config
 from slam.files import atomic_write_text
+from slam.localizer import Localizer
 from slam.logger import NullLogger
 from slam.trajectory import write_tum
 
 
 @dataclass
 class RunResult:
-    """What a run produced. Poses are in F0; ``t`` in simulated seconds."""
+    """What a run produced. Poses are in F0 (NaN where unknown); ``t`` in simulated seconds."""
 
     t: np.ndarray  # (N,)
     truth_f0: np.ndarray  # (N, 3)
@@ -41,6 +58,14 @@ class RunResult:
     complete: bool
     scene_name: str
     seed: int
+    odometry_f0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    ekf_f0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    ekf_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    nis: list[float] = field(default_factory=list)
+    f0_found_t: float = math.nan
+    f0_est_world: np.ndarray | None = None
+    f0_true_world: np.ndarray | None = None
+    pose_source: str = "ekf"
 
     @property
     def steps(self) -> int:
@@ -49,6 +74,33 @@ class RunResult:
     @property
     def path_length_m(self) -> float:
         return float(np.sum(np.hypot(*np.diff(self.truth_f0[:, :2], axis=0).T)))
+
+    @property
+    def goals(self) -> list[StepOutcome]:
+        return [s for s in self.outcomes if s.kind == "goal"]
+
+    def localisation_metrics(self) -> dict:
+        out: dict = {"pose_source": self.pose_source, "f0_found_t_s": self.f0_found_t}
+        if self.f0_est_world is not None and self.f0_true_world is not None:
+            origin, axis = mx.f0_error(self.f0_est_world, self.f0_true_world)
+            out.update(f0_origin_error_m=origin, f0_axis_error_deg=axis)
+        if len(self.ekf_f0):
+            ok = np.all(np.isfinite(self.ekf_f0), axis=1)
+            out["ekf_ate_rmse_m"] = mx.ate_rmse(self.ekf_f0, self.truth_f0)
+            out["odometry_ate_rmse_m"] = mx.ate_rmse(
+                np.where(ok[:, None], self.odometry_f0, np.nan), self.truth_f0)
+            if ok.any():
+                last = np.nonzero(ok)[0][-1]
+                out["ekf_final_heading_error_deg"] = math.degrees(abs(geo.wrap_angle(
+                    float(self.ekf_f0[last, 2] - self.truth_f0[last, 2]))))
+                out["ekf_final_position_error_m"] = float(np.hypot(
+                    *(self.ekf_f0[last, :2] - self.truth_f0[last, :2])))
+                e = mx.nees(self.ekf_f0, self.ekf_cov, self.truth_f0)
+                out["nees_mean"] = float(np.nanmean(e))
+            out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
+            out["line_updates"] = len(self.nis)
+        return {k: (round(v, 5) if isinstance(v, float) and math.isfinite(v) else
+                    None if isinstance(v, float) else v) for k, v in out.items()}
 
     def metrics(self) -> dict:
         return {
@@ -66,36 +118,29 @@ class RunResult:
             "collisions": self.collisions,
             "collision_steps": self.collision_steps,
             "path_length_m": round(self.path_length_m, 3),
+            "localisation": self.localisation_metrics(),
             "mission": [_clean(asdict(s)) for s in self.outcomes],
         }
-
-    @property
-    def goals(self) -> list[StepOutcome]:
-        return [s for s in self.outcomes if s.kind == "goal"]
 
 
 def _clean(d: dict) -> dict:
     """JSON-safe: NaN becomes null, floats are rounded."""
     return {
-        k: (
-            None
-            if isinstance(v, float) and not math.isfinite(v)
-            else round(v, 4)
-            if isinstance(v, float)
-            else v
-        )
+        k: (None if isinstance(v, float) and not math.isfinite(v)
+            else round(v, 4) if isinstance(v, float) else v)
         for k, v in d.items()
     }
 
 
 @dataclass(frozen=True)
 class Prepared:
-    """The checked inputs of a run: the compiled scene, the navigator's tasks (in F0), an
-    optional bootstrap behaviour and the start pose (world frame)."""
+    """The checked inputs of a run: the compiled scene, the navigator's tasks in F0, the
+    bootstrap tasks (odometry frame, run until F0 is found; empty when the start is known in
+    F0) and the start pose (world frame)."""
 
     scene: CompiledScene
     tasks: list[Task]
-    bootstrap: str | None
+    bootstrap: list[Task]
     start_world: np.ndarray
 
 
@@ -107,7 +152,8 @@ def prepare(cfg: RunConfig) -> Prepared:
         mission = scene.scene.mission(cfg.mission)
     except KeyError as e:
         raise ConfigError(f"mission: {e.args[0]}") from None
-    return Prepared(scene, mission_tasks(scene, mission, cfg), mission.bootstrap, scene.start_pose)
+    return Prepared(scene, mission_tasks(scene, mission.normalised_steps(), cfg),
+                    mission_tasks(scene, list(mission.bootstrap), cfg), scene.start_pose)
 
 
 def f0_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
@@ -118,52 +164,43 @@ def f0_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
     return (f0[:, 0].min(), f0[:, 0].max(), f0[:, 1].min(), f0[:, 1].max())
 
 
-def mission_tasks(scene: CompiledScene, mission: Mission, cfg: RunConfig) -> list[Task]:
-    """The mission's steps as navigator tasks, everything expressed in F0."""
+def _odom_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
+    """Room for the odometry frame (origin at the start): any start, any heading."""
+    xmin, xmax, ymin, ymax = scene.bounds
+    d = math.hypot(xmax - xmin, ymax - ymin)
+    return (-d, d, -d, d)
+
+
+def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Task]:
+    """Mission (or bootstrap) steps as navigator tasks, goals and doorways in F0."""
     nav = cfg.navigation
     to_f0 = geo.inverse(scene.f0_pose)
     tasks = []
-    for step in mission.normalised_steps():
+    for step in steps:
         if isinstance(step, GoalStep):
-            tasks.append(
-                Task(
-                    "goal",
-                    step.goal,
-                    pose=scene.scene.goal(step.goal).as_array(),
-                    tol_m=step.tolerance_m,
-                    tol_deg=step.tolerance_deg,
-                    timeout_s=step.timeout_s or nav.goal_timeout_s,
-                )
-            )
+            tasks.append(Task("goal", step.goal, pose=scene.scene.goal(step.goal).as_array(),
+                              tol_m=step.tolerance_m, tol_deg=step.tolerance_deg,
+                              timeout_s=step.timeout_s or nav.goal_timeout_s))
         elif isinstance(step, DoorStep):
             d = scene.scene.doorway(step.door)
             opening = geo.transform_points(to_f0, np.asarray(d.opening, dtype=float))
-            tasks.append(
-                Task(
-                    "door",
-                    d.name,
-                    door=Doorway(d.name, opening, d.depth),
-                    timeout_s=step.timeout_s or nav.door_timeout_s,
-                )
-            )
+            tasks.append(Task("door", d.name, door=Doorway(d.name, opening, d.depth),
+                              timeout_s=step.timeout_s or nav.door_timeout_s))
         elif isinstance(step, ScanStep):
-            tasks.append(
-                Task(
-                    "scan",
-                    f"scan {step.scan_deg:g} deg",
-                    scan_rad=np.radians(step.scan_deg),
-                    timeout_s=nav.goal_timeout_s,
-                )
-            )
+            tasks.append(Task("scan", f"scan {step.scan_deg:g} deg",
+                              scan_rad=math.radians(step.scan_deg), timeout_s=nav.goal_timeout_s))
+        elif isinstance(step, TurnStep):
+            tasks.append(Task("turn", f"turn {step.turn_deg:g} deg",
+                              scan_rad=math.radians(step.turn_deg), timeout_s=nav.goal_timeout_s))
+        elif isinstance(step, ApproachWallStep):
+            tasks.append(Task("approach", f"approach a wall to {step.approach_wall_m:g} m",
+                              approach_m=step.approach_wall_m,
+                              timeout_s=step.timeout_s or nav.goal_timeout_s))
         else:
-            tasks.append(
-                Task(
-                    "wall_follow",
-                    f"{step.wall_follow} wall",
-                    wall=(step.wall_follow, step.distance_m, step.length_m),
-                    timeout_s=step.timeout_s or nav.goal_timeout_s,
-                )
-            )
+            tasks.append(Task("wall_follow", f"{step.wall_follow} wall",
+                              wall=(step.wall_follow, step.distance_m, step.length_m,
+                                    step.until_corner),
+                              timeout_s=step.timeout_s or nav.goal_timeout_s))
     return tasks
 
 
@@ -176,21 +213,25 @@ def run(
     scene = prepared.scene
     rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
     sim = Simulator(scene, cfg.robot, cfg.sim, rng, start_pose=prepared.start_world)
-    navigator = Navigator(
-        prepared.tasks,
-        cfg.robot,
-        cfg.controller,
-        cfg.navigation,
-        f0_extent(scene),
-        sim.dt,
-        bootstrap=prepared.bootstrap,
-    )
     world_to_f0 = geo.inverse(scene.f0_pose)
+    source = cfg.localisation.pose_source
+    start_f0 = None if prepared.bootstrap else geo.compose(world_to_f0, prepared.start_world)
+    localizer = Localizer(cfg.robot, cfg.localisation, start_f0)
+    navigator = Navigator(prepared.tasks, cfg.robot, cfg.controller, cfg.navigation,
+                          f0_extent(scene), sim.dt)
+    boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
+    bootstrap = (Navigator(prepared.bootstrap, cfg.robot, cfg.controller, boot_nav,
+                           _odom_extent(scene), sim.dt) if prepared.bootstrap else None)
     n_max = round(cfg.duration_s / sim.dt)
 
     t = np.zeros(n_max + 1)
     truth = np.zeros((n_max + 1, 3))
+    odom = np.zeros((n_max + 1, 3))
+    ekf = np.full((n_max + 1, 3), np.nan)
+    ekf_cov = np.full((n_max + 1, 3, 3), np.nan)
     cmds = np.zeros((n_max + 1, 2))
+    nis: list[float] = []
+    f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
     frame = sim.reset()
     collision_steps = n_contacts = 0
@@ -198,50 +239,78 @@ def run(
     wall0 = time.perf_counter()
     bar = tqdm(total=n_max, disable=None if progress else True, unit="step", leave=False)
     k = 0
+    complete = True
     while True:
         logger.set_time(k, frame.t)
         if frame.collided:
             collision_steps += 1
             if sim.collisions > n_contacts:  # a new contact, not the same one going on
                 n_contacts = sim.collisions
-                logger.event(
-                    f"t={frame.t:.2f} s: collision with {', '.join(frame.contacts)}", "ERROR"
-                )
-        pose = geo.compose(world_to_f0, frame.true_pose)
-        t[k], truth[k] = frame.t, pose
-        command = navigator.update(pose, frame.sonar_ranges, frame.t)
+                logger.event(f"t={frame.t:.2f} s: collision with {', '.join(frame.contacts)}",
+                             "ERROR")
+        true_f0 = geo.compose(world_to_f0, frame.true_pose)
+        est = localizer.step(frame.wheel_angles, frame.sonar_ranges)
+        for kind, text in est.events:
+            logger.event(f"t={frame.t:.2f} s: {text}")
+        if est.corner is not None:
+            f0_found_t = frame.t
+            f0_est_world = geo.compose(frame.true_pose, est.corner.f0_in_base)
+        t[k], truth[k], odom[k] = frame.t, true_f0, est.odom_pose
+        nis.extend(est.nis)
+        if est.f0_known:
+            ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
+            pose = {"ekf": est.pose_f0, "truth": true_f0,
+                    "odometry": localizer.odom_to_f0(est.odom_pose[None])[0]}[source]
+            command = navigator.update(pose, frame.sonar_ranges, frame.t)
+            done = navigator.done
+        else:
+            command = bootstrap.update(est.odom_pose, frame.sonar_ranges, frame.t)
+            done = False
+            if bootstrap.done:
+                logger.event(f"t={frame.t:.2f} s: bootstrap finished without finding F0",
+                             "ERROR")
+                done, complete = True, False
         for ev in command.events:
             logger.event(f"t={ev.t:.2f} s: {ev.text}", ev.level)
-        goal = navigator.current_goal()
+        goal = navigator.current_goal() if est.f0_known else None
         if goal is not None and goal[0] != shown_goal:
             shown_goal = goal[0]
             logger.goal(*goal)
-        wheels = command.wheels
-        cmds[k] = wheels
-        logger.step(pose, frame.sonar_ranges, wheels, command.goal_distance)
-        if navigator.done or k == n_max:
+        cmds[k] = command.wheels
+        logger.step(true_f0, frame.sonar_ranges, command.wheels, command.goal_distance)
+        if est.f0_known:
+            logger.estimate(est.pose_f0, est.cov_f0, true_f0,
+                            localizer.odom_to_f0(est.odom_pose[None])[0])
+            if est.scan_base is not None:
+                logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map,
+                             est.nis)
+        if done or k == n_max:
             break
-        frame = sim.step(wheels)
+        frame = sim.step(command.wheels)
         k += 1
         bar.update()
     bar.close()
     logger.close()
+    n = k + 1
+    odom_f0 = (localizer.odom_to_f0(odom[:n]) if localizer.f0_known
+               else np.full((n, 3), np.nan))
     return RunResult(
-        t=t[: k + 1],
-        truth_f0=truth[: k + 1],
-        wheel_cmd=cmds[: k + 1],
-        outcomes=navigator.outcomes,
-        collisions=sim.collisions,
-        collision_steps=collision_steps,
-        wall_time_s=time.perf_counter() - wall0,
-        complete=True,
-        scene_name=scene.name,
-        seed=cfg.seed,
+        t=t[:n], truth_f0=truth[:n], wheel_cmd=cmds[:n], outcomes=navigator.outcomes,
+        collisions=sim.collisions, collision_steps=collision_steps,
+        wall_time_s=time.perf_counter() - wall0, complete=complete, scene_name=scene.name,
+        seed=cfg.seed, odometry_f0=odom_f0, ekf_f0=ekf[:n], ekf_cov=ekf_cov[:n], nis=nis,
+        f0_found_t=f0_found_t, f0_est_world=f0_est_world,
+        f0_true_world=scene.f0_pose.copy(), pose_source=source,
     )
 
 
 def write_outputs(result: RunResult, cfg: RunConfig, out_dir: Path) -> None:
-    """config.yaml, truth.tum (F0) and metrics.json into ``out_dir`` (run.rrd is streamed)."""
+    """config.yaml, truth/odometry/ekf TUM files (F0) and metrics.json (run.rrd is
+    streamed)."""
     atomic_write_text(out_dir / "config.yaml", dump_config(cfg))
     write_tum(out_dir / "truth.tum", result.t, result.truth_f0)
+    for name, poses in (("odometry", result.odometry_f0), ("ekf", result.ekf_f0)):
+        ok = np.all(np.isfinite(poses), axis=1)
+        if ok.any():
+            write_tum(out_dir / f"{name}.tum", result.t[ok], poses[ok])
     atomic_write_text(out_dir / "metrics.json", json.dumps(result.metrics(), indent=2) + "\n")

@@ -149,41 +149,31 @@ class ScanBuffer:
         odom_pose = np.asarray(odom_pose, dtype=float)
         inv = geo.inverse(odom_pose)
         R_now = geo.rot2(-odom_pose[2])
-        out: dict[str, list] = {
-            k: [] for k in ("pts", "cov", "order", "sonar", "sxy", "syaw", "rng", "drift")
-        }
-        for k, e in enumerate(self._entries):
-            p = geo.transform_points(inv, e.pts_odom)
-            capture = geo.compose(inv, e.pose)  # capture base frame in the current base frame
-            R = geo.rot2(capture[2])
-            c = R[None] @ e.cov_base @ R.T[None]
-            # Drift since capture: its position part rotated into the current base frame, and
-            # its heading part, which turns the old points about the robot's current position
-            # (an error in the relative heading rotates them about it).
-            d_cov = np.asarray(odom_cov) - e.cov
-            d_pos = R_now @ d_cov[:2, :2] @ R_now.T
-            var_th = max(float(d_cov[2, 2]), 0.0)
-            lever = p
-            perp = np.column_stack([-lever[:, 1], lever[:, 0]])
-            c = c + d_pos[None] + var_th * perp[:, :, None] * perp[:, None, :]
-            out["pts"].append(p)
-            out["cov"].append(c)
-            out["order"].append(np.full(len(p), k))
-            out["sonar"].append(e.sonar)
-            out["sxy"].append(geo.transform_points(capture, self._xy[e.sonar]))
-            out["syaw"].append(capture[2] + self._yaw[e.sonar])
-            out["rng"].append(e.ranges)
-            out["drift"].append(
-                max(0.5 * float(np.trace(d_pos)), 0.0) + var_th * np.sum(lever**2, axis=1)
-            )
-        cat = {k: np.concatenate(v) for k, v in out.items()}
-        return BufferPoints(
-            cat["pts"],
-            cat["cov"],
-            cat["order"],
-            cat["sonar"],
-            cat["sxy"],
-            cat["syaw"],
-            cat["rng"],
-            cat["drift"],
-        )
+        entries = self._entries
+        counts = np.array([len(e.pts_odom) for e in entries])
+        order = np.repeat(np.arange(len(entries)), counts)
+        # Per point: the capture pose and covariance of its reading.
+        cap_pose = np.array([e.pose for e in entries])[order]
+        cap_cov = np.array([e.cov for e in entries])[order]
+        sonar = np.concatenate([e.sonar for e in entries])
+        pts = geo.transform_points(inv, np.concatenate([e.pts_odom for e in entries]))
+        capture = geo.transform_poses(inv, cap_pose)  # capture base frames, current base frame
+        c, s = np.cos(capture[:, 2]), np.sin(capture[:, 2])
+        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+        cov = R @ np.concatenate([e.cov_base for e in entries]) @ R.transpose(0, 2, 1)
+        # Drift since capture: its position part rotated into the current base frame, and
+        # its heading part, which turns the old points about the robot's current position
+        # (an error in the relative heading rotates them about it).
+        d_cov = np.asarray(odom_cov)[None] - cap_cov
+        d_pos = R_now[None] @ d_cov[:, :2, :2] @ R_now.T[None]
+        var_th = np.maximum(d_cov[:, 2, 2], 0.0)
+        perp = np.column_stack([-pts[:, 1], pts[:, 0]])
+        cov = cov + d_pos + var_th[:, None, None] * perp[:, :, None] * perp[:, None, :]
+        sensor_xy = np.column_stack([
+            capture[:, 0] + c * self._xy[sonar, 0] - s * self._xy[sonar, 1],
+            capture[:, 1] + s * self._xy[sonar, 0] + c * self._xy[sonar, 1],
+        ])
+        drift = (np.maximum(0.5 * np.trace(d_pos, axis1=1, axis2=2), 0.0)
+                 + var_th * np.sum(pts**2, axis=1))
+        return BufferPoints(pts, cov, order, sonar, sensor_xy, capture[:, 2] + self._yaw[sonar],
+                            np.concatenate([e.ranges for e in entries]), drift)

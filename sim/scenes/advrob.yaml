@@ -27,8 +27,16 @@ goals_f0:   # suggested goals, checked for clearance (advrob_scene.toml); ghost_
 missions:
   - name: tour
     description: >-
-      every reference goal of the scene: the main room, the west office through the left door,
-      the east office through the right door, then back near the start
+      find F0 from the start (drive to the partition, follow it east to the north-east corner,
+      follow the east wall), then every reference goal of the scene: the main room, the west
+      office through the left door, the east office through the right door, back near the start
+    bootstrap:   # relative to the start pose (facing north-west); ends as soon as F0 is found
+      - {turn_deg: -60}              # face north-north-east, towards the partition
+      - {approach_wall_m: 0.6}
+      - {turn_deg: -75}              # face east, the partition on the left
+      - {wall_follow: left, distance_m: 0.45, length_m: 8.0, until_corner: true}
+      - {turn_deg: -90}              # face south, the east wall on the left
+      - {wall_follow: left, distance_m: 0.45, length_m: 2.5}
     steps:
       - room_centre
       - beside_conference_table

@@ -23,7 +23,7 @@ def _cfg(avoider="dwa", **nav):
 
 def _run(cfg, tasks, start_world, duration=120.0):
     prepared = pipeline.prepare(cfg)
-    prepared = pipeline.Prepared(prepared.scene, tasks, None, np.asarray(start_world, float))
+    prepared = pipeline.Prepared(prepared.scene, tasks, [], np.asarray(start_world, float))
     return pipeline.run(cfg.model_copy(update={"duration_s": duration}), prepared=prepared)
 
 
