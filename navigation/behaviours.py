@@ -199,7 +199,9 @@ class ApproachWall:
         if front < self.distance:
             return Output(0.0, 0.0, True, [("wall_reached", f"wall ahead at {front:.2f} m")])
         # Slow down over the last 0.3 m.
-        v = self.speed * min(1.0, max(0.3, (front - self.distance) / 0.3)) if front < 1.5 else (
-            self.speed)
+        v = (
+            self.speed * min(1.0, max(0.3, (front - self.distance) / 0.3))
+            if front < 1.5
+            else (self.speed)
+        )
         return Output(v, 0.0)
-

@@ -223,7 +223,11 @@ class Navigator:
         elif task.kind == "wall_follow":
             side, dist, length, until_corner = task.wall
             self._behaviour = WallFollow(
-                side, dist, length, self.robot.sonar_xy, self.cfg.wall_follow_speed_m_s,
+                side,
+                dist,
+                length,
+                self.robot.sonar_xy,
+                self.cfg.wall_follow_speed_m_s,
                 stop_at_corner=until_corner,
             )
         events.append(

@@ -299,9 +299,7 @@ class ApproachWallStep(_Strict):
     timeout_s: PositiveFloat | None = None
 
 
-MissionStep = (
-    str | GoalStep | DoorStep | ScanStep | WallFollowStep | TurnStep | ApproachWallStep
-)
+MissionStep = str | GoalStep | DoorStep | ScanStep | WallFollowStep | TurnStep | ApproachWallStep
 BootstrapStep = ScanStep | WallFollowStep | TurnStep | ApproachWallStep
 
 

@@ -15,11 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
-from slam.localizer import LocalizerConfig
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.simulator import DriveConfig, SimConfig
 from sim.sonar import SonarConfig
+from slam.localizer import LocalizerConfig
 
 
 class ConfigError(SceneError):

@@ -27,13 +27,20 @@ from slam.lines import Line
 from slam.odometry import OdometryConfig, propagate
 
 
-@dataclass(frozen=True)
+@dataclass
 class MapLine:
-    """A wall of the line map, in F0: alpha [rad], r [m] >= 0."""
+    """A wall of the line map, in F0: alpha [rad], r [m] >= 0, and the stretch of it seen so
+    far, [t0, t1] [m] along (-sin alpha, cos alpha) from the foot of its normal (None: the
+    whole line)."""
 
     alpha: float
     r: float
     name: str = ""
+    t0: float | None = None
+    t1: float | None = None
+
+    def along(self, pts: np.ndarray) -> np.ndarray:
+        return pts @ np.array([-math.sin(self.alpha), math.cos(self.alpha)])
 
 
 def predict_line(pose: np.ndarray, m: MapLine) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +72,13 @@ class LineEKF:
     """The filter; ``predict`` each control period, ``update`` when lines were extracted."""
 
     def __init__(
-        self, pose: np.ndarray, cov: np.ndarray, robot, odometry: OdometryConfig, gate: float = 9.21
+        self,
+        pose: np.ndarray,
+        cov: np.ndarray,
+        robot,
+        odometry: OdometryConfig,
+        gate: float = 9.21,
+        extent_margin_m: float = 0.5,
     ):
         self.kf = ExtendedKalmanFilter(dim_x=3, dim_z=2)
         self.kf.x = np.asarray(pose, dtype=float).reshape(3, 1).copy()
@@ -74,6 +87,7 @@ class LineEKF:
         self.offset = robot.axle_offset_m
         self.odometry = odometry
         self.gate = gate
+        self.extent_margin_m = extent_margin_m
         self.map: list[MapLine] = []
 
     @property
@@ -97,9 +111,18 @@ class LineEKF:
         cands = []
         P = self.kf.P
         x = self.pose
+        ends = [_to_f0(x, obs.endpoints()) for obs in lines]
+        sigma_xy = math.sqrt(max(P[0, 0], P[1, 1]))
         for j, m in enumerate(self.map):
             z_hat, H = predict_line(x, m)
             for i, obs in enumerate(lines):
+                if m.t0 is not None:
+                    # Only walls the observation overlaps (up to a margin that grows with the
+                    # pose uncertainty): a chair's edge is not the far end of the partition.
+                    t = m.along(ends[i])
+                    margin = self.extent_margin_m + 3.0 * sigma_xy
+                    if t.max() < m.t0 - margin or t.min() > m.t1 + margin:
+                        continue
                 v = _residual([obs.alpha, obs.r], z_hat)
                 S = H @ P @ H.T + obs.cov
                 d2 = float(v @ np.linalg.solve(S, v))
@@ -138,4 +161,17 @@ class LineEKF:
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
             y = self.kf.y[:, 0]
             done.append((match, float(y @ self.kf.SI @ y)))
+            if m.t0 is not None:  # the wall is now known to reach as far as this observation
+                t = m.along(_to_f0(self.pose, obs.endpoints()))
+                m.t0, m.t1 = min(m.t0, float(t.min())), max(m.t1, float(t.max()))
         return done
+
+
+def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.column_stack(
+        [
+            pose[0] + c * pts_base[:, 0] - s * pts_base[:, 1],
+            pose[1] + s * pts_base[:, 0] + c * pts_base[:, 1],
+        ]
+    )

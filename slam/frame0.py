@@ -66,16 +66,18 @@ def _corner_pose(
     return geo.inverse(f0)
 
 
-def orthogonalise(a: Line, b: Line) -> tuple[Line, Line]:
+def orthogonalise(a: Line, b: Line, keep: Line | None = None) -> tuple[Line, Line]:
     """Make two nearly orthogonal walls exactly orthogonal: the wall with the smaller angle
-    variance keeps its direction; the other is turned to 90 deg from it about its end next
-    to the corner.
+    variance (or ``keep``, if given) keeps its direction; the other is turned to 90 deg from
+    it about its end next to the corner.
 
     The better-known direction usually belongs to the wall seen most recently: the other's
     points were registered over a longer stretch of odometry, which bends them, least so near
     the corner, where the robot saw them last.
     """
-    good, bad = (a, b) if a.cov[0, 0] <= b.cov[0, 0] else (b, a)
+    if keep is None:
+        keep = a if a.cov[0, 0] <= b.cov[0, 0] else b
+    good, bad = (a, b) if keep is a else (b, a)
     turns = [good.alpha + math.pi / 2, good.alpha - math.pi / 2]
     alpha = min(turns, key=lambda t: abs(geo.wrap_angle(t - bad.alpha)))
     q = intersect((a.alpha, a.r), (b.alpha, b.r))
@@ -94,24 +96,30 @@ def orthogonalise(a: Line, b: Line) -> tuple[Line, Line]:
 
 
 def find_corner(
-    lines: list[Line], angle_tol_deg: float = 5.0, meet_m: float = 0.3
+    lines: list[Line],
+    angle_tol_deg: float = 5.0,
+    meet_m: float = 0.3,
+    recency: list[float] | None = None,
 ) -> Corner | None:
     """The best orthogonal pair of ``lines`` (base frame) that meets in a corner.
 
     A pair qualifies when the angle between the lines is within ``angle_tol_deg`` of 90 deg
     and each segment ends within ``meet_m`` of their intersection. Among qualifying pairs the
-    one with the most supporting points wins.
+    one with the most supporting points wins. With ``recency`` (one number per line, larger =
+    seen more recently), the more recent wall of the pair keeps its direction when the pair
+    is made orthogonal; otherwise the one with the smaller angle variance does.
     """
     best: tuple[int, Corner] | None = None
     tol = math.radians(angle_tol_deg)
     for i, a in enumerate(lines):
-        for b in lines[i + 1 :]:
+        for jb, b in enumerate(lines[i + 1 :], start=i + 1):
             if abs(abs(geo.wrap_angle(a.alpha - b.alpha)) - math.pi / 2) > tol:
                 continue
             q = intersect((a.alpha, a.r), (b.alpha, b.r))
             if any(np.min(np.hypot(*(line.endpoints() - q).T)) > meet_m for line in (a, b)):
                 continue
-            a, b = orthogonalise(a, b)
+            keep = None if recency is None else (a if recency[i] >= recency[jb] else b)
+            a, b = orthogonalise(a, b, keep)
             for x_wall, y_wall in ((a, b), (b, a)):
                 f0 = _frame(x_wall, y_wall)
                 if f0 is None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -61,7 +60,7 @@ def _peak(acc: np.ndarray) -> tuple[int, int, float]:
     i, j = np.unravel_index(int(np.argmax(acc)), acc.shape)
     n_phi = acc.shape[0]
     rows = [(i - 1) % n_phi, i, (i + 1) % n_phi]
-    return int(i), int(j), float(acc[rows, max(j - 1, 0): j + 2].sum())
+    return int(i), int(j), float(acc[rows, max(j - 1, 0) : j + 2].sum())
 
 
 def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> list[Segment]:

@@ -68,9 +68,10 @@ class _PathLog:
     def flush(self) -> None:
         if len(self._pts) < 2:
             return
-        self._rec.log(f"{self._entity}/c{self._chunk:03d}",
-                      self._rr.LineStrips2D([np.array(self._pts)], colors=self._colour,
-                                            radii=0.01))
+        self._rec.log(
+            f"{self._entity}/c{self._chunk:03d}",
+            self._rr.LineStrips2D([np.array(self._pts)], colors=self._colour, radii=0.01),
+        )
         if len(self._pts) >= _PATH_CHUNK_POINTS:
             self._chunk += 1
             self._pts = self._pts[-1:]  # keep the path continuous across chunks
@@ -143,8 +144,9 @@ class RerunLogger:
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="/metrics/wheel_cmd", name="wheel speeds [rad/s]"),
                     rrb.TimeSeriesView(origin="/metrics/goal_distance", name="goal distance [m]"),
-                    rrb.TimeSeriesView(origin="/metrics/position_error",
-                                       name="EKF position error [m]"),
+                    rrb.TimeSeriesView(
+                        origin="/metrics/position_error", name="EKF position error [m]"
+                    ),
                     rrb.TextLogView(origin="/log", name="events"),
                 ),
                 column_shares=[3, 2],
@@ -232,13 +234,21 @@ class RerunLogger:
         self._sonar_dir = np.column_stack([np.cos(robot.sonar_yaw), np.sin(robot.sonar_yaw)])
         rec.log("metrics/wheel_cmd", rr.SeriesLines(names=["left", "right"]), static=True)
         rec.log("metrics/goal_distance", rr.SeriesLines(names=["distance"]), static=True)
-        rec.log("metrics/position_error", rr.SeriesLines(names=["|EKF - truth|", "2 sigma"]),
-                static=True)
+        rec.log(
+            "metrics/position_error",
+            rr.SeriesLines(names=["|EKF - truth|", "2 sigma"]),
+            static=True,
+        )
         rec.log("metrics/nis", rr.SeriesLines(names=["NIS"]), static=True)
-        corners = scene.world_to_f0(np.array([[x, y, 0.0] for x in scene.bounds[:2]
-                                              for y in scene.bounds[2:]]))
-        self._extent = (corners[:, 0].min(), corners[:, 0].max(),
-                        corners[:, 1].min(), corners[:, 1].max())
+        corners = scene.world_to_f0(
+            np.array([[x, y, 0.0] for x in scene.bounds[:2] for y in scene.bounds[2:]])
+        )
+        self._extent = (
+            corners[:, 0].min(),
+            corners[:, 0].max(),
+            corners[:, 1].min(),
+            corners[:, 1].max(),
+        )
 
     # ---------------------------------------------------------------------------------------
     def set_time(self, k: int, t: float) -> None:
@@ -279,11 +289,16 @@ class RerunLogger:
         self._path("world/F0/odometry/path", _COL_ODOM).add(odom_f0)
         if self._k % 5 == 0:
             heading = 0.4 * np.array([math.cos(pose_f0[2]), math.sin(pose_f0[2])])
-            rec.log("world/F0/ekf/pose", rr.Arrows2D(origins=[pose_f0[:2]], vectors=[heading],
-                                                      colors=_COL_EKF, radii=0.02))
-            rec.log("world/F0/ekf/ellipse",
-                    rr.LineStrips2D([_ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0)],
-                                    colors=_COL_EKF, radii=0.008))
+            rec.log(
+                "world/F0/ekf/pose",
+                rr.Arrows2D(origins=[pose_f0[:2]], vectors=[heading], colors=_COL_EKF, radii=0.02),
+            )
+            rec.log(
+                "world/F0/ekf/ellipse",
+                rr.LineStrips2D(
+                    [_ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0)], colors=_COL_EKF, radii=0.008
+                ),
+            )
             err = float(np.hypot(*(pose_f0[:2] - true_f0[:2])))
             bound = 2.0 * math.sqrt(max(float(np.trace(cov_f0[:2, :2])), 0.0))
             rec.log("metrics/position_error", rr.Scalars([err, bound]))
@@ -294,16 +309,24 @@ class RerunLogger:
         rr, rec = self._rr, self._rec
         c, s = math.cos(pose_f0[2]), math.sin(pose_f0[2])
         R = np.array([[c, -s], [s, c]])
-        rec.log("world/F0/scan", rr.Points2D(scan_base @ R.T + pose_f0[:2], radii=0.012,
-                                             colors=_COL_HIT))
+        rec.log(
+            "world/F0/scan",
+            rr.Points2D(scan_base @ R.T + pose_f0[:2], radii=0.012, colors=_COL_HIT),
+        )
         segs = [ln.endpoints() @ R.T + pose_f0[:2] for ln in lines_base]
         rec.log("world/F0/lines", rr.LineStrips2D(segs, colors=_COL_LINE, radii=0.02))
         if len(line_map) != self._map_size:
             self._map_size = len(line_map)
             strips = [_clip_line(m.alpha, m.r, self._extent) for m in line_map]
-            rec.log("world/F0/line_map", rr.LineStrips2D([s for s in strips if s is not None],
-                                                         colors=_COL_MAP, radii=0.01,
-                                                         labels=[m.name for m in line_map]))
+            rec.log(
+                "world/F0/line_map",
+                rr.LineStrips2D(
+                    [s for s in strips if s is not None],
+                    colors=_COL_MAP,
+                    radii=0.01,
+                    labels=[m.name for m in line_map],
+                ),
+            )
         for v in nis:
             rec.log("metrics/nis", rr.Scalars(v))
 
@@ -355,4 +378,3 @@ def _clip_line(alpha: float, r: float, extent) -> np.ndarray | None:
     if t_lo >= t_hi:
         return None
     return np.array([foot + t_lo * d, foot + t_hi * d])
-

@@ -35,5 +35,6 @@ def nees(est: np.ndarray, cov: np.ndarray, truth: np.ndarray) -> np.ndarray:
 def f0_error(f0_est_world: np.ndarray, f0_true_world: np.ndarray) -> tuple[float, float]:
     """(origin error [m], axis error [deg]) of an estimated F0 against the true one."""
     d = f0_est_world[:2] - f0_true_world[:2]
-    return float(math.hypot(*d)), math.degrees(abs(geo.wrap_angle(
-        float(f0_est_world[2] - f0_true_world[2]))))
+    return float(math.hypot(*d)), math.degrees(
+        abs(geo.wrap_angle(float(f0_est_world[2] - f0_true_world[2])))
+    )

@@ -88,19 +88,30 @@ class RunResult:
             ok = np.all(np.isfinite(self.ekf_f0), axis=1)
             out["ekf_ate_rmse_m"] = mx.ate_rmse(self.ekf_f0, self.truth_f0)
             out["odometry_ate_rmse_m"] = mx.ate_rmse(
-                np.where(ok[:, None], self.odometry_f0, np.nan), self.truth_f0)
+                np.where(ok[:, None], self.odometry_f0, np.nan), self.truth_f0
+            )
             if ok.any():
                 last = np.nonzero(ok)[0][-1]
-                out["ekf_final_heading_error_deg"] = math.degrees(abs(geo.wrap_angle(
-                    float(self.ekf_f0[last, 2] - self.truth_f0[last, 2]))))
-                out["ekf_final_position_error_m"] = float(np.hypot(
-                    *(self.ekf_f0[last, :2] - self.truth_f0[last, :2])))
+                out["ekf_final_heading_error_deg"] = math.degrees(
+                    abs(geo.wrap_angle(float(self.ekf_f0[last, 2] - self.truth_f0[last, 2])))
+                )
+                out["ekf_final_position_error_m"] = float(
+                    np.hypot(*(self.ekf_f0[last, :2] - self.truth_f0[last, :2]))
+                )
                 e = mx.nees(self.ekf_f0, self.ekf_cov, self.truth_f0)
                 out["nees_mean"] = float(np.nanmean(e))
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
-        return {k: (round(v, 5) if isinstance(v, float) and math.isfinite(v) else
-                    None if isinstance(v, float) else v) for k, v in out.items()}
+        return {
+            k: (
+                round(v, 5)
+                if isinstance(v, float) and math.isfinite(v)
+                else None
+                if isinstance(v, float)
+                else v
+            )
+            for k, v in out.items()
+        }
 
     def metrics(self) -> dict:
         return {
@@ -126,8 +137,13 @@ class RunResult:
 def _clean(d: dict) -> dict:
     """JSON-safe: NaN becomes null, floats are rounded."""
     return {
-        k: (None if isinstance(v, float) and not math.isfinite(v)
-            else round(v, 4) if isinstance(v, float) else v)
+        k: (
+            None
+            if isinstance(v, float) and not math.isfinite(v)
+            else round(v, 4)
+            if isinstance(v, float)
+            else v
+        )
         for k, v in d.items()
     }
 
@@ -152,8 +168,12 @@ def prepare(cfg: RunConfig) -> Prepared:
         mission = scene.scene.mission(cfg.mission)
     except KeyError as e:
         raise ConfigError(f"mission: {e.args[0]}") from None
-    return Prepared(scene, mission_tasks(scene, mission.normalised_steps(), cfg),
-                    mission_tasks(scene, list(mission.bootstrap), cfg), scene.start_pose)
+    return Prepared(
+        scene,
+        mission_tasks(scene, mission.normalised_steps(), cfg),
+        mission_tasks(scene, list(mission.bootstrap), cfg),
+        scene.start_pose,
+    )
 
 
 def f0_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
@@ -178,29 +198,63 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
     tasks = []
     for step in steps:
         if isinstance(step, GoalStep):
-            tasks.append(Task("goal", step.goal, pose=scene.scene.goal(step.goal).as_array(),
-                              tol_m=step.tolerance_m, tol_deg=step.tolerance_deg,
-                              timeout_s=step.timeout_s or nav.goal_timeout_s))
+            tasks.append(
+                Task(
+                    "goal",
+                    step.goal,
+                    pose=scene.scene.goal(step.goal).as_array(),
+                    tol_m=step.tolerance_m,
+                    tol_deg=step.tolerance_deg,
+                    timeout_s=step.timeout_s or nav.goal_timeout_s,
+                )
+            )
         elif isinstance(step, DoorStep):
             d = scene.scene.doorway(step.door)
             opening = geo.transform_points(to_f0, np.asarray(d.opening, dtype=float))
-            tasks.append(Task("door", d.name, door=Doorway(d.name, opening, d.depth),
-                              timeout_s=step.timeout_s or nav.door_timeout_s))
+            tasks.append(
+                Task(
+                    "door",
+                    d.name,
+                    door=Doorway(d.name, opening, d.depth),
+                    timeout_s=step.timeout_s or nav.door_timeout_s,
+                )
+            )
         elif isinstance(step, ScanStep):
-            tasks.append(Task("scan", f"scan {step.scan_deg:g} deg",
-                              scan_rad=math.radians(step.scan_deg), timeout_s=nav.goal_timeout_s))
+            tasks.append(
+                Task(
+                    "scan",
+                    f"scan {step.scan_deg:g} deg",
+                    scan_rad=math.radians(step.scan_deg),
+                    timeout_s=nav.goal_timeout_s,
+                )
+            )
         elif isinstance(step, TurnStep):
-            tasks.append(Task("turn", f"turn {step.turn_deg:g} deg",
-                              scan_rad=math.radians(step.turn_deg), timeout_s=nav.goal_timeout_s))
+            tasks.append(
+                Task(
+                    "turn",
+                    f"turn {step.turn_deg:g} deg",
+                    scan_rad=math.radians(step.turn_deg),
+                    timeout_s=nav.goal_timeout_s,
+                )
+            )
         elif isinstance(step, ApproachWallStep):
-            tasks.append(Task("approach", f"approach a wall to {step.approach_wall_m:g} m",
-                              approach_m=step.approach_wall_m,
-                              timeout_s=step.timeout_s or nav.goal_timeout_s))
+            tasks.append(
+                Task(
+                    "approach",
+                    f"approach a wall to {step.approach_wall_m:g} m",
+                    approach_m=step.approach_wall_m,
+                    timeout_s=step.timeout_s or nav.goal_timeout_s,
+                )
+            )
         else:
-            tasks.append(Task("wall_follow", f"{step.wall_follow} wall",
-                              wall=(step.wall_follow, step.distance_m, step.length_m,
-                                    step.until_corner),
-                              timeout_s=step.timeout_s or nav.goal_timeout_s))
+            tasks.append(
+                Task(
+                    "wall_follow",
+                    f"{step.wall_follow} wall",
+                    wall=(step.wall_follow, step.distance_m, step.length_m, step.until_corner),
+                    timeout_s=step.timeout_s or nav.goal_timeout_s,
+                )
+            )
     return tasks
 
 
@@ -217,11 +271,17 @@ def run(
     source = cfg.localisation.pose_source
     start_f0 = None if prepared.bootstrap else geo.compose(world_to_f0, prepared.start_world)
     localizer = Localizer(cfg.robot, cfg.localisation, start_f0)
-    navigator = Navigator(prepared.tasks, cfg.robot, cfg.controller, cfg.navigation,
-                          f0_extent(scene), sim.dt)
+    navigator = Navigator(
+        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, f0_extent(scene), sim.dt
+    )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
-    bootstrap = (Navigator(prepared.bootstrap, cfg.robot, cfg.controller, boot_nav,
-                           _odom_extent(scene), sim.dt) if prepared.bootstrap else None)
+    bootstrap = (
+        Navigator(
+            prepared.bootstrap, cfg.robot, cfg.controller, boot_nav, _odom_extent(scene), sim.dt
+        )
+        if prepared.bootstrap
+        else None
+    )
     n_max = round(cfg.duration_s / sim.dt)
 
     t = np.zeros(n_max + 1)
@@ -246,8 +306,9 @@ def run(
             collision_steps += 1
             if sim.collisions > n_contacts:  # a new contact, not the same one going on
                 n_contacts = sim.collisions
-                logger.event(f"t={frame.t:.2f} s: collision with {', '.join(frame.contacts)}",
-                             "ERROR")
+                logger.event(
+                    f"t={frame.t:.2f} s: collision with {', '.join(frame.contacts)}", "ERROR"
+                )
         true_f0 = geo.compose(world_to_f0, frame.true_pose)
         est = localizer.step(frame.wheel_angles, frame.sonar_ranges)
         for kind, text in est.events:
@@ -259,16 +320,18 @@ def run(
         nis.extend(est.nis)
         if est.f0_known:
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
-            pose = {"ekf": est.pose_f0, "truth": true_f0,
-                    "odometry": localizer.odom_to_f0(est.odom_pose[None])[0]}[source]
+            pose = {
+                "ekf": est.pose_f0,
+                "truth": true_f0,
+                "odometry": localizer.odom_to_f0(est.odom_pose[None])[0],
+            }[source]
             command = navigator.update(pose, frame.sonar_ranges, frame.t)
             done = navigator.done
         else:
             command = bootstrap.update(est.odom_pose, frame.sonar_ranges, frame.t)
             done = False
             if bootstrap.done:
-                logger.event(f"t={frame.t:.2f} s: bootstrap finished without finding F0",
-                             "ERROR")
+                logger.event(f"t={frame.t:.2f} s: bootstrap finished without finding F0", "ERROR")
                 done, complete = True, False
         for ev in command.events:
             logger.event(f"t={ev.t:.2f} s: {ev.text}", ev.level)
@@ -279,11 +342,11 @@ def run(
         cmds[k] = command.wheels
         logger.step(true_f0, frame.sonar_ranges, command.wheels, command.goal_distance)
         if est.f0_known:
-            logger.estimate(est.pose_f0, est.cov_f0, true_f0,
-                            localizer.odom_to_f0(est.odom_pose[None])[0])
+            logger.estimate(
+                est.pose_f0, est.cov_f0, true_f0, localizer.odom_to_f0(est.odom_pose[None])[0]
+            )
             if est.scan_base is not None:
-                logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map,
-                             est.nis)
+                logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map, est.nis)
         if done or k == n_max:
             break
         frame = sim.step(command.wheels)
@@ -292,15 +355,26 @@ def run(
     bar.close()
     logger.close()
     n = k + 1
-    odom_f0 = (localizer.odom_to_f0(odom[:n]) if localizer.f0_known
-               else np.full((n, 3), np.nan))
+    odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     return RunResult(
-        t=t[:n], truth_f0=truth[:n], wheel_cmd=cmds[:n], outcomes=navigator.outcomes,
-        collisions=sim.collisions, collision_steps=collision_steps,
-        wall_time_s=time.perf_counter() - wall0, complete=complete, scene_name=scene.name,
-        seed=cfg.seed, odometry_f0=odom_f0, ekf_f0=ekf[:n], ekf_cov=ekf_cov[:n], nis=nis,
-        f0_found_t=f0_found_t, f0_est_world=f0_est_world,
-        f0_true_world=scene.f0_pose.copy(), pose_source=source,
+        t=t[:n],
+        truth_f0=truth[:n],
+        wheel_cmd=cmds[:n],
+        outcomes=navigator.outcomes,
+        collisions=sim.collisions,
+        collision_steps=collision_steps,
+        wall_time_s=time.perf_counter() - wall0,
+        complete=complete,
+        scene_name=scene.name,
+        seed=cfg.seed,
+        odometry_f0=odom_f0,
+        ekf_f0=ekf[:n],
+        ekf_cov=ekf_cov[:n],
+        nis=nis,
+        f0_found_t=f0_found_t,
+        f0_est_world=f0_est_world,
+        f0_true_world=scene.f0_pose.copy(),
+        pose_source=source,
     )
 
 

@@ -169,11 +169,22 @@ class ScanBuffer:
         var_th = np.maximum(d_cov[:, 2, 2], 0.0)
         perp = np.column_stack([-pts[:, 1], pts[:, 0]])
         cov = cov + d_pos + var_th[:, None, None] * perp[:, :, None] * perp[:, None, :]
-        sensor_xy = np.column_stack([
-            capture[:, 0] + c * self._xy[sonar, 0] - s * self._xy[sonar, 1],
-            capture[:, 1] + s * self._xy[sonar, 0] + c * self._xy[sonar, 1],
-        ])
-        drift = (np.maximum(0.5 * np.trace(d_pos, axis1=1, axis2=2), 0.0)
-                 + var_th * np.sum(pts**2, axis=1))
-        return BufferPoints(pts, cov, order, sonar, sensor_xy, capture[:, 2] + self._yaw[sonar],
-                            np.concatenate([e.ranges for e in entries]), drift)
+        sensor_xy = np.column_stack(
+            [
+                capture[:, 0] + c * self._xy[sonar, 0] - s * self._xy[sonar, 1],
+                capture[:, 1] + s * self._xy[sonar, 0] + c * self._xy[sonar, 1],
+            ]
+        )
+        drift = np.maximum(0.5 * np.trace(d_pos, axis1=1, axis2=2), 0.0) + var_th * np.sum(
+            pts**2, axis=1
+        )
+        return BufferPoints(
+            pts,
+            cov,
+            order,
+            sonar,
+            sensor_xy,
+            capture[:, 2] + self._yaw[sonar],
+            np.concatenate([e.ranges for e in entries]),
+            drift,
+        )
