@@ -311,7 +311,7 @@ def run(
                 )
         true_f0 = geo.compose(world_to_f0, frame.true_pose)
         est = localizer.step(frame.wheel_angles, frame.sonar_ranges)
-        for kind, text in est.events:
+        for _kind, text in est.events:
             logger.event(f"t={frame.t:.2f} s: {text}")
         if est.corner is not None:
             f0_found_t = frame.t
