@@ -34,8 +34,10 @@ def main() -> None:
     commands = pipeline.run(cfg, prepared=prepared).wheel_cmd
     scene = prepared.scene
     best = 0.0
-    for repeat in range(5):
-        sim = Simulator(scene, cfg.robot, cfg.sim, np.random.default_rng(repeat))
+    for _ in range(5):
+        # The run's own random stream, so the replay retraces the run exactly.
+        sim = Simulator(scene, cfg.robot, cfg.sim, np.random.default_rng(
+            np.random.SeedSequence(cfg.seed)))
         sim.reset()
         t0 = time.perf_counter()
         for cmd in commands:

@@ -87,7 +87,7 @@ def test_scan_turn_and_wall_following():
     cfg = _cfg("dwa")
     tasks = [
         Task("scan", "scan", scan_rad=2 * math.pi, timeout_s=30.0),
-        Task("wall_follow", "left wall", wall=("left", 0.4, 3.0), timeout_s=60.0),
+        Task("wall_follow", "left wall", wall=("left", 0.4, 3.0, False), timeout_s=60.0),
     ]
     # Start next to the west wall (x = 0), heading north, the wall on the left at 0.4 m.
     start = [0.4 + 0.2075, 0.8, math.pi / 2]
@@ -112,3 +112,15 @@ def test_random_goal_trials_with_dwa():
     for i, trial in enumerate(trials):
         res = navtrials.run_trial(cfg, scene, trial, seed=i, timeout_s=90.0)
         assert res.reached and res.collisions == 0, (i, res)
+
+
+def test_wall_following_stops_at_the_concave_corner():
+    cfg = _cfg("dwa")
+    tasks = [Task("wall_follow", "left wall", wall=("left", 0.4, 8.0, True), timeout_s=60.0)]
+    result = _run(cfg, tasks, [0.4 + 0.2075, 0.8, math.pi / 2])
+    assert result.outcomes[0].status == "reached" and result.collisions == 0
+    world = pipeline.prepare(cfg).scene.f0_to_world(result.truth_f0)
+    # Stopped facing the north wall (y = 4.0): its nose within the set distance + 5 cm.
+    nose = world[-1, 1] + 0.2092
+    assert 4.0 - 0.45 - 0.06 < nose < 4.0 - 0.3
+    assert result.path_length_m < 3.2  # it did not go round the corner
