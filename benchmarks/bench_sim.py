@@ -36,8 +36,9 @@ def main() -> None:
     best = 0.0
     for _ in range(5):
         # The run's own random stream, so the replay retraces the run exactly.
-        sim = Simulator(scene, cfg.robot, cfg.sim, np.random.default_rng(
-            np.random.SeedSequence(cfg.seed)))
+        sim = Simulator(
+            scene, cfg.robot, cfg.sim, np.random.default_rng(np.random.SeedSequence(cfg.seed))
+        )
         sim.reset()
         t0 = time.perf_counter()
         for cmd in commands:

@@ -100,14 +100,6 @@ def signed_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def is_convex(poly: np.ndarray) -> bool:
-    """True if the (counter-clockwise) polygon is convex."""
-    d1 = np.roll(poly, -1, axis=0) - poly
-    d2 = np.roll(d1, -1, axis=0)
-    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    return bool(np.all(cross >= -1e-12))
-
-
 def _segments_cross(p1, p2, q1, q2) -> bool:
     """Proper or touching intersection of two closed segments."""
 

@@ -71,9 +71,9 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
     step = math.radians(hough.phi_step_deg)
     offsets = np.arange(-half, half + 1e-9, step)
     i, j, n_phi, n_rho = _votes(bp, hough, offsets)
-    acc = np.zeros((n_phi, n_rho), dtype=np.float32)
     ok = j < n_rho
-    np.add.at(acc, (i[ok], j[ok]), 1.0)
+    flat = np.where(ok, i * n_rho + j, -1)  # (returns, bearings) -> accumulator cell
+    acc = np.bincount(flat[ok], minlength=n_phi * n_rho).reshape(n_phi, n_rho).astype(np.float32)
     active = np.ones(len(bp.ranges), dtype=bool)
     tangents = np.zeros((len(bp.ranges), 2))
     out: list[Segment] = []
@@ -102,7 +102,8 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
             acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0.0
             continue
         # Retire these returns' votes, so the next peak is another wall.
-        np.add.at(acc, (i[idx][ok[idx]], j[idx][ok[idx]]), -1.0)
+        gone = flat[idx][ok[idx]]
+        acc.ravel()[:] -= np.bincount(gone, minlength=acc.size)
         active[idx] = False
         side = np.where(fwd[idx], 1.0, -1.0)[:, None]
         pts = bp.sensor_xy[idx] + side * bp.ranges[idx, None] * n

@@ -31,7 +31,13 @@ def small_run(tmp_path_factory):
 
 def test_run_folder_contents(small_run):
     assert sorted(p.name for p in small_run.iterdir()) == [
-        "config.yaml", "ekf.tum", "metrics.json", "odometry.tum", "run.rrd", "truth.tum"]
+        "config.yaml",
+        "ekf.tum",
+        "metrics.json",
+        "odometry.tum",
+        "run.rrd",
+        "truth.tum",
+    ]
     metrics = json.loads((small_run / "metrics.json").read_text())
     assert metrics["complete"] and metrics["collisions"] == 0
     assert metrics["goals_reached"] == metrics["goals_total"] == 2
