@@ -1,0 +1,188 @@
+"""How good are the wall segmenters on simulated sonar data? ``python -m slam.linetrials``.
+
+The default mission's wheel commands (seed 0) are replayed through the simulator with other
+seeds (so the sonar and slip noise differ; the path stays close); the scan buffer is registered
+by odometry exactly as the localiser does. Every ``every_steps`` the buffer is segmented by
+
+- ``hough``: the sonar Hough vote with tangent points (``slam.hough``),
+- ``ransac``: RANSAC on the echoes placed on their beam axes,
+- ``split_merge``: split-and-merge on the same points ordered by bearing from the robot,
+
+and each extracted line is compared, in the current base frame, with the true surfaces the
+sonars can see. A line is a true positive if some true segment lies within ``tol_deg`` and
+``tol_m`` of it and overlaps its extent; otherwise it is a false positive. For true positives
+with at least 20 supporting points the angle and distance errors are collected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim import geometry as geo
+from sim.simulator import Simulator
+from slam import pipeline
+from slam.config import RunConfig
+from slam.hough import hough_lines
+from slam.lines import Line
+from slam.odometry import Odometry
+from slam.scan import ScanBuffer
+from slam.segment import SegmentConfig, ransac, split_and_merge
+
+METHODS = ("hough", "ransac", "split_merge")
+
+
+@dataclass
+class MethodStats:
+    lines: int = 0
+    false_positives: int = 0
+    alpha_err: list[float] | None = None
+    r_err: list[float] | None = None
+
+    def __post_init__(self):
+        self.alpha_err = [] if self.alpha_err is None else self.alpha_err
+        self.r_err = [] if self.r_err is None else self.r_err
+
+    def row(self, name: str) -> dict:
+        a, r = np.degrees(np.array(self.alpha_err)), np.array(self.r_err)
+        return {
+            "method": name,
+            "lines": self.lines,
+            "false_positive_rate": self.false_positives / max(self.lines, 1),
+            "n_walls_20pts": len(a),
+            "alpha_bias_deg": float(np.mean(a)) if len(a) else math.nan,
+            "sigma_alpha_deg": float(np.std(a)) if len(a) else math.nan,
+            "r_bias_m": float(np.mean(r)) if len(r) else math.nan,
+            "sigma_r_m": float(np.std(r)) if len(r) else math.nan,
+        }
+
+
+def _true_lines_base(
+    scene, pose: np.ndarray, reach: float
+) -> list[tuple[float, float, np.ndarray]]:
+    """(alpha, r, endpoints (2, 2)) in the base frame of the sonar-visible segments near."""
+    inv = geo.inverse(pose)
+    a = geo.transform_points(inv, scene.sonar.a)
+    b = geo.transform_points(inv, scene.sonar.b)
+    out = []
+    for p, q in zip(a, b, strict=True):
+        if min(np.hypot(*p), np.hypot(*q), _seg_dist(p, q)) > reach:
+            continue
+        d = q - p
+        n = np.array([d[1], -d[0]]) / np.hypot(*d)
+        r = float(p @ n)
+        if r < 0:
+            n, r = -n, -r
+        out.append((math.atan2(n[1], n[0]), r, np.array([p, q])))
+    return out
+
+
+def _seg_dist(p, q) -> float:
+    d = q - p
+    t = np.clip(-(p @ d) / (d @ d), 0.0, 1.0)
+    return float(np.hypot(*(p + t * d)))
+
+
+def _match(line: Line, truths, tol_alpha: float, tol_r: float):
+    """The true (alpha, r) error of the best overlapping true segment, or None."""
+    best = None
+    along = np.array([-math.sin(line.alpha), math.cos(line.alpha)])
+    for alpha, r, ends in truths:
+        da = geo.wrap_angle(line.alpha - alpha)
+        if abs(da) > tol_alpha or abs(line.r - r) > tol_r:
+            continue
+        t = ends @ along
+        if t.max() < line.t0 - 0.1 or t.min() > line.t1 + 0.1:
+            continue
+        if best is None or abs(line.r - r) < abs(best[1]):
+            best = (da, line.r - r)
+    return best
+
+
+def evaluate(
+    n_runs: int,
+    every_steps: int = 40,
+    seed0: int = 1,
+    tol_deg: float = 3.0,
+    tol_m: float = 0.05,
+    max_steps: int | None = None,
+) -> dict[str, MethodStats]:
+    cfg = RunConfig() if max_steps is None else RunConfig(duration_s=max_steps * 0.05)
+    prepared = pipeline.prepare(cfg)
+    commands = pipeline.run(cfg, prepared=prepared).wheel_cmd
+    scene, robot, loc = prepared.scene, cfg.robot, cfg.localisation
+    seg = SegmentConfig(min_points=loc.segment.min_points, min_length_m=loc.segment.min_length_m)
+    stats = {m: MethodStats() for m in METHODS}
+    rng_methods = np.random.default_rng(seed0)
+    for run in range(n_runs):
+        sim = Simulator(scene, robot, cfg.sim, np.random.default_rng(seed0 + run))
+        frame = sim.reset()
+        odo = Odometry(robot, loc.odometry, frame.true_pose)
+        odo.update(frame.wheel_angles)
+        buf = ScanBuffer(loc.scan, robot.sonar_xy, robot.sonar_yaw)
+        for k, cmd in enumerate(commands):
+            frame = sim.step(cmd)
+            odo.update(frame.wheel_angles)
+            buf.add(odo.pose, odo.cov, frame.sonar_ranges)
+            if k % every_steps or k == 0:
+                continue
+            bp = buf.points(odo.pose, odo.cov)
+            if len(bp.ranges) < seg.min_points:
+                continue
+            bearing = np.arctan2(bp.pts[:, 1], bp.pts[:, 0])
+            order = np.argsort(bearing)
+            found = {
+                "hough": [s.line for s in hough_lines(bp, loc.hough, seg)],
+                "ransac": [s.line for s in ransac(bp.pts, bp.cov, seg, rng_methods)],
+                "split_merge": [s.line for s in split_and_merge(bp.pts[order], None, seg)],
+            }
+            truths = _true_lines_base(scene, frame.true_pose, 4.0)
+            for name, lines in found.items():
+                st = stats[name]
+                for ln in lines:
+                    st.lines += 1
+                    m = _match(ln, truths, math.radians(tol_deg), tol_m)
+                    if m is None:
+                        st.false_positives += 1
+                    elif ln.n_points >= 20:
+                        st.alpha_err.append(m[0])
+                        st.r_err.append(m[1])
+    return stats
+
+
+def markdown(stats: dict[str, MethodStats]) -> str:
+    lines = [
+        "| segmenter | lines | false positives | walls with >= 20 points | alpha bias | "
+        "sigma_alpha | r bias | sigma_r |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, st in stats.items():
+        r = st.row(name)
+        lines.append(
+            f"| {name} | {r['lines']} | {100 * r['false_positive_rate']:.0f} % | "
+            f"{r['n_walls_20pts']} | {r['alpha_bias_deg']:+.2f} deg | "
+            f"{r['sigma_alpha_deg']:.2f} deg | {100 * r['r_bias_m']:+.2f} cm | "
+            f"{100 * r['sigma_r_m']:.2f} cm |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m slam.linetrials", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--runs", type=int, default=5, help="replays of the default mission")
+    p.add_argument("--every", type=int, default=40, help="segment the buffer every N steps")
+    args = p.parse_args(argv)
+    if args.runs <= 0 or args.every <= 0:
+        p.error("--runs and --every must be positive")
+    print(markdown(evaluate(args.runs, args.every)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

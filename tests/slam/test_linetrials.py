@@ -1,0 +1,16 @@
+"""The segmenter comparison on replayed sonar data (small version of python -m slam.linetrials)."""
+
+from __future__ import annotations
+
+from slam.linetrials import evaluate
+
+
+def test_hough_beats_axis_point_segmenters():
+    stats = evaluate(n_runs=1, every_steps=40, max_steps=1200)
+    rows = {name: st.row(name) for name, st in stats.items()}
+    hough, rs, sm = rows["hough"], rows["ransac"], rows["split_merge"]
+    assert hough["n_walls_20pts"] >= 20
+    assert hough["false_positive_rate"] < rs["false_positive_rate"]
+    assert hough["false_positive_rate"] < sm["false_positive_rate"]
+    assert hough["sigma_r_m"] < 0.01 and abs(hough["r_bias_m"]) < 0.005
+    assert abs(hough["r_bias_m"]) < abs(rs["r_bias_m"])  # axis points sit in front of walls
