@@ -21,6 +21,7 @@ Entity layout of ``run.rrd`` (timelines ``step`` (sequence) and ``sim_time`` (se
     /metrics/goal_distance       distance to the current goal [m]
     /metrics/position_error      |EKF - truth| [m] and the 2-sigma bound (sqrt of 4 x trace)
     /metrics/nis                 normalised innovation squared of each line update
+    /metrics/nees                normalised estimation error squared against the truth
     /log                         events (steps, goals, F0 found, new walls, collisions)
 """
 
@@ -240,6 +241,7 @@ class RerunLogger:
             static=True,
         )
         rec.log("metrics/nis", rr.SeriesLines(names=["NIS"]), static=True)
+        rec.log("metrics/nees", rr.SeriesLines(names=["NEES (3 dof)"]), static=True)
         corners = scene.world_to_f0(
             np.array([[x, y, 0.0] for x in scene.bounds[:2] for y in scene.bounds[2:]])
         )
@@ -302,6 +304,9 @@ class RerunLogger:
             err = float(np.hypot(*(pose_f0[:2] - true_f0[:2])))
             bound = 2.0 * math.sqrt(max(float(np.trace(cov_f0[:2, :2])), 0.0))
             rec.log("metrics/position_error", rr.Scalars([err, bound]))
+            e = np.asarray(pose_f0, dtype=float) - true_f0
+            e[2] = math.remainder(e[2], 2 * math.pi)
+            rec.log("metrics/nees", rr.Scalars(float(e @ np.linalg.solve(cov_f0, e))))
 
     def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None:
         """At a line extraction: the buffer points and the walls (in F0 by the estimate), and

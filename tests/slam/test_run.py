@@ -70,6 +70,20 @@ def test_rrd_has_the_expected_entities_and_steps(small_run):
     ]:
         assert s[per_step].steps == set(range(n)), per_step
     assert any(p.startswith("/world/F0/truth/path/c") for p in s)
+    # The localiser's views: estimate with its ellipse, paths, scan, walls, map, NIS/NEES.
+    for entity in [
+        "/world/F0/ekf/pose",
+        "/world/F0/ekf/ellipse",
+        "/world/F0/scan",
+        "/world/F0/lines",
+        "/world/F0/line_map",
+        "/metrics/nees",
+        "/metrics/nis",
+        "/metrics/position_error",
+    ]:
+        assert s[entity].temporal_rows >= 1, entity
+    assert any(p.startswith("/world/F0/ekf/path/c") for p in s)
+    assert any(p.startswith("/world/F0/odometry/path/c") for p in s)
     assert s["/log"].temporal_rows >= 3  # two goals reached + mission complete
     assert 0 in s["/world/F0/goal"].steps
 
