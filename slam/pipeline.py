@@ -26,15 +26,8 @@ from tqdm import tqdm
 from navigation.navigator import Doorway, Navigator, StepOutcome, Task
 from sim import geometry as geo
 from sim.compiled import CompiledScene, compile_scene
-from sim.scene import (
-    ApproachWallStep,
-    DoorStep,
-    GoalStep,
-    ScanStep,
-    TurnStep,
-    load_scene,
-    resolve_scene_path,
-)
+from sim.mission import ApproachWallStep, DoorStep, GoalStep, ScanStep, TurnStep
+from sim.scene import load_scene, resolve_scene_path
 from sim.simulator import Simulator
 from slam import metrics as mx
 from slam.config import ConfigError, RunConfig, dump_config
