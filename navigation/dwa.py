@@ -112,15 +112,10 @@ class DynamicWindow:
             self.navfn.plan(blocked, goal_xy, pose[:2])
             self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
 
-    def _rollout(
-        self, pose: np.ndarray, v: np.ndarray, w: np.ndarray, hold_s: float | None = None
-    ) -> np.ndarray:
-        """Base-point poses (S, K, 3) along each arc held for the horizon (or ``hold_s``)."""
+    def _rollout(self, pose: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Base-point poses (S, K, 3) along each arc (v, w) held for the horizon."""
         th0 = pose[2]
-        tk = (
-            self._tk if hold_s is None else np.linspace(hold_s / self.cfg.n_t, hold_s, self.cfg.n_t)
-        )
-        t = tk[None, :]
+        t = self._tk[None, :]
         vv, ww = v[:, None], w[:, None]
         th = th0 + ww * t
         small = np.abs(ww) < 1e-9
