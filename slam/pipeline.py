@@ -212,21 +212,15 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
                     timeout_s=step.timeout_s or nav.door_timeout_s,
                 )
             )
-        elif isinstance(step, ScanStep):
-            tasks.append(
-                Task(
-                    "scan",
-                    f"scan {step.scan_deg:g} deg",
-                    scan_rad=math.radians(step.scan_deg),
-                    timeout_s=nav.goal_timeout_s,
-                )
+        elif isinstance(step, ScanStep | TurnStep):  # both turn in place
+            kind, deg = (
+                ("scan", step.scan_deg) if isinstance(step, ScanStep) else ("turn", step.turn_deg)
             )
-        elif isinstance(step, TurnStep):
             tasks.append(
                 Task(
-                    "turn",
-                    f"turn {step.turn_deg:g} deg",
-                    scan_rad=math.radians(step.turn_deg),
+                    kind,
+                    f"{kind} {deg:g} deg",
+                    scan_rad=math.radians(deg),
                     timeout_s=nav.goal_timeout_s,
                 )
             )
