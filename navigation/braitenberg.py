@@ -14,7 +14,9 @@ as fully active, as the stock CoppeliaSim script does: activation = 1 - (max(s, 
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
+
+from sim.strict import StrictModel
 
 # CoppeliaSim's stock Pioneer script (facts, section 5): only the eight front sonars act.
 STOCK_LEFT = (-0.2, -0.4, -0.6, -0.8, -1.0, -1.2, -1.4, -1.6) + (0.0,) * 8
@@ -34,10 +36,8 @@ PRESETS = {
 }
 
 
-class BraitenbergConfig(BaseModel):
+class BraitenbergConfig(StrictModel):
     """W as two rows of 16 weights [rad/s], and the distances of the activation [m]."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     preset: str = "all16"
     left: tuple[float, ...] = Field(description="row of W for the left wheel")

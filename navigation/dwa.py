@@ -22,15 +22,14 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from navigation.navfn import NavigationFunction, blocked_cells
+from sim.strict import StrictModel
 
 
-class DWAConfig(BaseModel):
+class DWAConfig(StrictModel):
     """Dynamic window parameters (speeds of the axle centre)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     v_max_m_s: float = Field(0.5, gt=0)
     v_min_m_s: float = Field(-0.15, le=0, description="slowest (most backwards) speed")

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from navigation.behaviours import ApproachWall, DoorPass, Output, ScanTurn, WallFollow
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
@@ -29,12 +29,11 @@ from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
 from navigation.posture import PostureConfig, PostureController
 from sim.robot import RobotSpec
+from sim.strict import StrictModel
 
 
-class NavigationConfig(BaseModel):
+class NavigationConfig(StrictModel):
     """How the navigator avoids obstacles, gets unstuck and passes doors."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     avoider: Literal["dwa", "braitenberg", "none"] = "dwa"
     braitenberg: BraitenbergConfig = BraitenbergConfig()

@@ -28,10 +28,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from navigation.kinematics import saturate_twist
 from sim.geometry import wrap_angle
+from sim.strict import StrictModel
 
 
 @dataclass(frozen=True)
@@ -63,10 +64,8 @@ class StabilityReport:
         )
 
 
-class PostureGains(BaseModel):
+class PostureGains(StrictModel):
     """Gains of the law; unstable ones are refused unless ``allow_unstable`` is true."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     k_rho: float = 3.0
     k_alpha: float = 8.0
@@ -92,10 +91,8 @@ class PostureGains(BaseModel):
         return self
 
 
-class PostureConfig(BaseModel):
+class PostureConfig(StrictModel):
     """Posture controller settings (limits keep the curvature omega / v)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     gains: PostureGains = PostureGains()
     v_max_m_s: float | None = Field(None, gt=0, description="None: only the wheel limit")

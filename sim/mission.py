@@ -9,17 +9,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
+from sim.strict import StrictModel
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 
 
-class GoalStep(_Strict):
+class GoalStep(StrictModel):
     """Drive to a named goal; tolerances and timeout default to the run configuration's."""
 
     goal: str
@@ -28,20 +25,20 @@ class GoalStep(_Strict):
     timeout_s: PositiveFloat | None = None
 
 
-class DoorStep(_Strict):
+class DoorStep(StrictModel):
     """Cross a named doorway from the side the robot is on."""
 
     door: str
     timeout_s: PositiveFloat | None = None
 
 
-class ScanStep(_Strict):
+class ScanStep(StrictModel):
     """Turn in place (a full turn by default) to gather sonar points."""
 
     scan_deg: float = 360.0
 
 
-class WallFollowStep(_Strict):
+class WallFollowStep(StrictModel):
     """Follow the wall on one side at a set distance for a length of travel (or to the first
     corner with ``until_corner``)."""
 
@@ -52,13 +49,13 @@ class WallFollowStep(_Strict):
     timeout_s: PositiveFloat | None = None
 
 
-class TurnStep(_Strict):
+class TurnStep(StrictModel):
     """Turn in place by an angle (positive = counter-clockwise)."""
 
     turn_deg: float
 
 
-class ApproachWallStep(_Strict):
+class ApproachWallStep(StrictModel):
     """Drive straight ahead until the front sonars see something this close."""
 
     approach_wall_m: PositiveFloat
@@ -69,7 +66,7 @@ MissionStep = str | GoalStep | DoorStep | ScanStep | WallFollowStep | TurnStep |
 BootstrapStep = ScanStep | WallFollowStep | TurnStep | ApproachWallStep
 
 
-class Mission(_Strict):
+class Mission(StrictModel):
     """A named sequence of steps: goal names (shorthand), goals, doors, scans, wall following."""
 
     name: str

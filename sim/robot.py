@@ -11,7 +11,9 @@ import math
 from functools import cached_property
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
+
+from sim.strict import StrictModel
 
 # The 16 sonar poses of the advRob model, in the base frame: x [m], y [m], beam yaw [deg].
 # US1 is the front-left sensor; numbering runs clockwise seen from above (facts, section 2).
@@ -38,11 +40,7 @@ P3DX_SONAR_POSES = (
 P3DX_ENCODER_TICKS_PER_WHEEL_REV = round(500 * 38.3)  # 19150 counts per wheel turn
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
-
-class SonarPose(_Strict):
+class SonarPose(StrictModel):
     """One transducer: position in the base frame [m] and beam yaw [deg] from base +x."""
 
     x: float
@@ -50,7 +48,7 @@ class SonarPose(_Strict):
     yaw_deg: float
 
 
-class RobotSpec(_Strict):
+class RobotSpec(StrictModel):
     """Geometry and actuation limits of a differential-drive robot with a sonar ring."""
 
     name: str = "pioneer_p3dx"

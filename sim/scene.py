@@ -18,8 +18,6 @@ import numpy as np
 import yaml
 from pydantic import (
     AfterValidator,
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     field_validator,
@@ -28,14 +26,11 @@ from pydantic import (
 
 from sim import geometry as geo
 from sim.mission import DoorStep, GoalStep, Mission
+from sim.strict import StrictModel
 
 
 class SceneError(ValueError):
     """A scene file that cannot be used; the message is one line naming the file and field."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 Point = tuple[float, float]
@@ -67,7 +62,7 @@ Rect = Annotated[tuple[float, float, float, float], AfterValidator(_check_rect)]
 PolygonPoints = Annotated[list[Point], AfterValidator(_check_polygon)]
 
 
-class _Body(_Strict):
+class _Body(StrictModel):
     """Fields shared by everything that occupies space."""
 
     name: str
@@ -119,7 +114,7 @@ Obstacle = Annotated[
 ]
 
 
-class Wall(_Strict):
+class Wall(StrictModel):
     """A wall: an axis-aligned rectangle, or a polyline with a thickness."""
 
     name: str
@@ -158,7 +153,7 @@ class Wall(_Strict):
         return out
 
 
-class Doorway(_Strict):
+class Doorway(StrictModel):
     """An opening in a wall. ``opening`` is the clear span across the wall line (two points);
     ``depth`` is the wall's thickness there. A closed doorway is filled with a solid panel."""
 
@@ -208,7 +203,7 @@ class DoorLeaf(_Body):
         return [poly if geo.signed_area(poly) > 0 else poly[::-1].copy()]
 
 
-class FrameF0(_Strict):
+class FrameF0(StrictModel):
     """The room frame F0 in the world frame: origin and unit axes."""
 
     origin: Point
@@ -232,7 +227,7 @@ class FrameF0(_Strict):
         return np.array([*self.origin, math.atan2(self.x_axis[1], self.x_axis[0])])
 
 
-class Pose(_Strict):
+class Pose(StrictModel):
     x: float
     y: float
     yaw_deg: float
@@ -247,14 +242,14 @@ class Goal(Pose):
     name: str
 
 
-class Room(_Strict):
+class Room(StrictModel):
     """A named free area (used to draw random goals and to describe the floor)."""
 
     name: str
     rect: Rect
 
 
-class Scene(_Strict):
+class Scene(StrictModel):
     """A whole scene file."""
 
     name: str
@@ -263,13 +258,13 @@ class Scene(_Strict):
     circle_sides: int = Field(32, ge=8, le=256, description="polygon sides used for circles")
     f0_world: FrameF0
     start_world: Pose
-    goals_f0: list[Goal] = []
-    missions: list[Mission] = []
-    rooms: list[Room] = []
-    walls: list[Wall] = []
-    doorways: list[Doorway] = []
-    door_leaves: list[DoorLeaf] = []
-    obstacles: list[Obstacle] = []
+    goals_f0: list[Goal] = Field(default_factory=list)
+    missions: list[Mission] = Field(default_factory=list)
+    rooms: list[Room] = Field(default_factory=list)
+    walls: list[Wall] = Field(default_factory=list)
+    doorways: list[Doorway] = Field(default_factory=list)
+    door_leaves: list[DoorLeaf] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scene:

@@ -21,19 +21,18 @@ import math
 from collections import deque
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim import geometry as geo
 from sim.backend import SensorFrame
 from sim.compiled import CompiledScene, SegmentGrid
 from sim.robot import RobotSpec
 from sim.sonar import SonarConfig, SonarModel
+from sim.strict import StrictModel
 
 
-class DriveConfig(BaseModel):
+class DriveConfig(StrictModel):
     """Actuation and odometry errors of the simulated drive (all off = ideal robot)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     latency_steps: int = Field(1, ge=0, le=10, description="periods between request and effect")
     max_wheel_accel_rad_s2: float | None = Field(None, gt=0, description="None = no limit")
@@ -50,10 +49,8 @@ class DriveConfig(BaseModel):
     )
 
 
-class SimConfig(BaseModel):
+class SimConfig(StrictModel):
     """Everything the simulator needs besides the scene and the robot."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     dt_s: float = Field(0.05, gt=0, le=1.0)
     drive: DriveConfig = DriveConfig()

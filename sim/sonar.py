@@ -22,7 +22,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from sim.strict import StrictModel
 
 # Sensor profiles. Keys not given in a config take the profile's value.
 SONAR_PROFILES: dict[str, dict[str, float]] = {
@@ -49,10 +51,8 @@ SONAR_PROFILES: dict[str, dict[str, float]] = {
 }
 
 
-class SonarConfig(BaseModel):
+class SonarConfig(StrictModel):
     """Cone sensor parameters; ``profile`` supplies every value not given explicitly."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     profile: Literal["coppeliasim", "p3dx"] = "coppeliasim"
     range_min_m: float = Field(ge=0)

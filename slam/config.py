@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
 from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
@@ -19,6 +19,7 @@ from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.simulator import DriveConfig, SimConfig
 from sim.sonar import SonarConfig
+from sim.strict import StrictModel
 from slam.localizer import LocalizerConfig
 
 
@@ -26,11 +27,7 @@ class ConfigError(SceneError):
     """A run configuration that cannot be used (one line naming the file and the field)."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
-
-class LogConfig(_Strict):
+class LogConfig(StrictModel):
     """What the run records."""
 
     rrd: bool = Field(True, description="write run.rrd (Rerun recording)")
@@ -64,7 +61,7 @@ def _default_controller() -> PostureConfig:
     )
 
 
-class RunConfig(_Strict):
+class RunConfig(StrictModel):
     """Everything ``python -m slam.run`` needs."""
 
     scene: str = Field("advrob", description="built-in scene name or path to a scene YAML")

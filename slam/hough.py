@@ -19,17 +19,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim.geometry import wrap_angle
+from sim.strict import StrictModel
 from slam.lines import fit_line
 from slam.scan import BufferPoints
 from slam.segment import Segment, SegmentConfig, _largest_run, merge_collinear
 
 
-class HoughConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
+class HoughConfig(StrictModel):
     phi_step_deg: float = Field(1.0, gt=0)
     rho_step_m: float = Field(0.01, gt=0)
     rho_max_m: float = Field(6.0, gt=0)

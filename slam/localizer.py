@@ -22,10 +22,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim import geometry as geo
 from sim.robot import RobotSpec
+from sim.strict import StrictModel
 from slam.ekf import LineEKF, MapLine
 from slam.frame0 import Corner, find_corner
 from slam.hough import HoughConfig, hough_lines
@@ -35,9 +36,7 @@ from slam.scan import ScanBuffer, ScanConfig
 from slam.segment import SegmentConfig
 
 
-class LocalizerConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
+class LocalizerConfig(StrictModel):
     pose_source: str = Field(
         "truth",
         pattern="^(ekf|truth|odometry)$",

@@ -18,16 +18,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim.geometry import wrap_angle
 from sim.robot import RobotSpec
+from sim.strict import StrictModel
 
 
-class OdometryConfig(BaseModel):
+class OdometryConfig(StrictModel):
     """Noise model of the encoders (variance per metre rolled, per wheel)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     k_r_m: float = Field(1e-4, gt=0, description="right wheel variance per metre [m^2/m]")
     k_l_m: float = Field(1e-4, gt=0, description="left wheel variance per metre [m^2/m]")

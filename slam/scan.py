@@ -18,15 +18,14 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim import geometry as geo
+from sim.strict import StrictModel
 
 
-class ScanConfig(BaseModel):
+class ScanConfig(StrictModel):
     """How many sonar points the buffer keeps and how uncertain each is."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     length_m: float = Field(3.0, gt=0, description="travel covered by the buffer")
     turn_rad: float = Field(2 * math.pi + 0.5, gt=0, description="turning covered by the buffer")

@@ -17,15 +17,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from sim.geometry import wrap_angle
+from sim.strict import StrictModel
 from slam.lines import Line, fit_line
 
 
-class SegmentConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
+class SegmentConfig(StrictModel):
     min_points: int = Field(8, ge=2)
     min_length_m: float = Field(0.4, ge=0)
     max_gap_m: float = Field(0.5, gt=0, description="a larger gap along a line splits it")
