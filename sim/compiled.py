@@ -161,26 +161,50 @@ class CompiledScene:
             np.shape(pose_world)
         )
 
+    def f0_extent(self) -> tuple[float, float, float, float]:
+        """Bounding box ``[xmin, xmax, ymin, ymax]`` in F0 of the scene's bounds."""
+        xmin, xmax, ymin, ymax = self.bounds
+        f0 = self.world_to_f0(np.array([[x, y, 0.0] for x in (xmin, xmax) for y in (ymin, ymax)]))
+        return (f0[:, 0].min(), f0[:, 0].max(), f0[:, 1].min(), f0[:, 1].max())
+
     def goal_world(self, name: str) -> np.ndarray:
         return self.f0_to_world(self.scene.goal(name).as_array())
 
     def blocking_polygons(self) -> list[tuple[str, np.ndarray]]:
         return [(b.name, p) for b in self.bodies if b.blocks_robot for p in b.polygons]
 
-    def footprint_contacts(self, pose: np.ndarray, robot: RobotSpec) -> list[str]:
-        """Names of the blocking bodies that the robot's footprint touches at a world pose."""
-        if len(self.blocking) == 0:
-            return []
-        inv = geo.inverse(pose)
-        a = geo.transform_points(inv, self.blocking.a)
-        b = geo.transform_points(inv, self.blocking.b)
-        hx, hy = 0.5 * robot.footprint_m[0], 0.5 * robot.footprint_m[1]
-        hit = geo.segments_hit_box(a, b, (-hx, hx), hy)
-        names = {self.bodies[o].name for o in self.blocking.owner[hit]}
-        # A footprint entirely inside a body crosses no edge: test the base point too.
-        for name, poly in self.blocking_polygons():
-            if geo.points_in_polygon(pose[None, :2], poly)[0]:
-                names.add(name)
+    def footprint_contacts(
+        self,
+        pose: np.ndarray,
+        robot: RobotSpec,
+        candidates: np.ndarray | None = None,
+        inside_check: bool = True,
+    ) -> list[str]:
+        """Names of the blocking bodies that the robot's footprint touches at a world pose.
+
+        ``candidates``: indices of the blocking segments to test (a broad phase; default all).
+        ``inside_check`` also catches a footprint lying wholly inside a body, which crosses no
+        edge; a robot that moves continuously from a free pose cannot get there, so the
+        simulator skips it.
+        """
+        seg = self.blocking
+        a, b, owner = (
+            (seg.a, seg.b, seg.owner)
+            if candidates is None
+            else (seg.a[candidates], seg.b[candidates], seg.owner[candidates])
+        )
+        names: set[str] = set()
+        if len(a):
+            inv = geo.inverse(pose)
+            hx, hy = 0.5 * robot.footprint_m[0], 0.5 * robot.footprint_m[1]
+            hit = geo.segments_hit_box(
+                geo.transform_points(inv, a), geo.transform_points(inv, b), (-hx, hx), hy
+            )
+            names = {self.bodies[o].name for o in owner[hit]}
+        if inside_check:
+            for name, poly in self.blocking_polygons():
+                if geo.points_in_polygon(pose[None, :2], poly)[0]:
+                    names.add(name)
         return sorted(names)
 
 

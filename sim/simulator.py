@@ -81,7 +81,6 @@ class Simulator:
         self._blocking_grid = SegmentGrid.build(
             scene.blocking, scene.bounds, robot.footprint_radius_m + 0.05
         )
-        self._blocking_cache: dict[int, np.ndarray] = {}
         d = cfg.drive
         self._r_nominal = robot.wheel_radius_m
         self._r_true = (
@@ -89,7 +88,6 @@ class Simulator:
             robot.wheel_radius_m * (1.0 + d.wheel_radius_error_right),
         )
         self._track_true = robot.track_m * (1.0 + d.track_error)
-        self._hx, self._hy = 0.5 * robot.footprint_m[0], 0.5 * robot.footprint_m[1]
         self.reset()
 
     # ---------------------------------------------------------------------------------------
@@ -153,25 +151,11 @@ class Simulator:
         )
 
     def _contacts(self, pose: np.ndarray) -> list[str]:
-        seg = self.scene.blocking
-        if len(seg) == 0:
-            return []
         cell = self._blocking_grid.cell_index(pose[0], pose[1])
-        idx = slice(None) if cell is None else self._blocking_grid.cells[cell]
-        a, b = seg.a[idx], seg.b[idx]
-        if len(a) == 0:
+        candidates = None if cell is None else self._blocking_grid.cells[cell]
+        if candidates is not None and len(candidates) == 0:
             return []
-        inv = geo.inverse(pose)
-        hit = geo.segments_hit_box(
-            geo.transform_points(inv, a),
-            geo.transform_points(inv, b),
-            (-self._hx, self._hx),
-            self._hy,
-        )
-        if not hit.any():
-            return []
-        owners = seg.owner[idx][hit]
-        return sorted({self.scene.bodies[o].name for o in owners})
+        return self.scene.footprint_contacts(pose, self.robot, candidates, inside_check=False)
 
     def sensor_poses(self, pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World positions (S, 2) and beam yaws (S,) of the sonars at ``pose`` (default: now)."""

@@ -242,15 +242,7 @@ class RerunLogger:
         )
         rec.log("metrics/nis", rr.SeriesLines(names=["NIS"]), static=True)
         rec.log("metrics/nees", rr.SeriesLines(names=["NEES (3 dof)"]), static=True)
-        corners = scene.world_to_f0(
-            np.array([[x, y, 0.0] for x in scene.bounds[:2] for y in scene.bounds[2:]])
-        )
-        self._extent = (
-            corners[:, 0].min(),
-            corners[:, 0].max(),
-            corners[:, 1].min(),
-            corners[:, 1].max(),
-        )
+        self._extent = scene.f0_extent()
 
     # ---------------------------------------------------------------------------------------
     def set_time(self, k: int, t: float) -> None:

@@ -169,14 +169,6 @@ def prepare(cfg: RunConfig) -> Prepared:
     )
 
 
-def f0_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
-    """Bounding box in F0 of the scene's bounds."""
-    xmin, xmax, ymin, ymax = scene.bounds
-    corners = np.array([[xmin, ymin, 0], [xmax, ymin, 0], [xmax, ymax, 0], [xmin, ymax, 0]])
-    f0 = scene.world_to_f0(corners)
-    return (f0[:, 0].min(), f0[:, 0].max(), f0[:, 1].min(), f0[:, 1].max())
-
-
 def _odom_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
     """Room for the odometry frame (origin at the start): any start, any heading."""
     xmin, xmax, ymin, ymax = scene.bounds
@@ -259,7 +251,7 @@ def run(
     start_f0 = None if prepared.bootstrap else geo.compose(world_to_f0, prepared.start_world)
     localizer = Localizer(cfg.robot, cfg.localisation, start_f0)
     navigator = Navigator(
-        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, f0_extent(scene), sim.dt
+        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, scene.f0_extent(), sim.dt
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
