@@ -133,9 +133,7 @@ class Localizer:
     # ---------------------------------------------------------------------------------------
     def step(self, wheel_angles: np.ndarray, ranges: np.ndarray) -> LocalizerOutput:
         self._k += 1
-        ds_r, ds_l = self.odometry.increments(wheel_angles)
-        self.odometry.pose, F, Q = self.odometry.step(self.odometry.pose, ds_r, ds_l)
-        self.odometry.cov = F @ self.odometry.cov @ F.T + Q
+        ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
         self.buffer.add(self.odometry.pose, self.odometry.cov, ranges)

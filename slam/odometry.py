@@ -101,12 +101,13 @@ class Odometry:
         process noise Q (3 x 3) of the step."""
         return propagate(pose, ds_r, ds_l, self.b, self.d, self.cfg)
 
-    def update(self, wheel_angles: np.ndarray) -> np.ndarray:
-        """Integrate one encoder reading; returns the dead-reckoned pose."""
+    def update(self, wheel_angles: np.ndarray) -> tuple[float, float]:
+        """Integrate one encoder reading into ``pose`` and ``cov``; returns the wheel
+        increments (Delta s_r, Delta s_l) [m] it used."""
         ds_r, ds_l = self.increments(wheel_angles)
         self.pose, F, Q = self.step(self.pose, ds_r, ds_l)
         self.cov = F @ self.cov @ F.T + Q
-        return self.pose
+        return ds_r, ds_l
 
 
 def propagate(

@@ -299,11 +299,8 @@ def run(
         nis.extend(est.nis)
         if est.f0_known:
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
-            pose = {
-                "ekf": est.pose_f0,
-                "truth": true_f0,
-                "odometry": localizer.odom_to_f0(est.odom_pose[None])[0],
-            }[source]
+            odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
+            pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
             command = navigator.update(pose, frame.sonar_ranges, frame.t)
             done = navigator.done
         else:
@@ -321,9 +318,7 @@ def run(
         cmds[k] = command.wheels
         logger.step(true_f0, frame.sonar_ranges, command.wheels, command.goal_distance)
         if est.f0_known:
-            logger.estimate(
-                est.pose_f0, est.cov_f0, true_f0, localizer.odom_to_f0(est.odom_pose[None])[0]
-            )
+            logger.estimate(est.pose_f0, est.cov_f0, true_f0, odom_f0_now)
             if est.scan_base is not None:
                 logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map, est.nis)
         if done or k == n_max:

@@ -143,8 +143,27 @@ def test_bad_config_file(content, message, tmp_path):
 
 
 def test_unstable_gains_run_when_allowed(tmp_path):
-    cfg = load_config(None, {"controller": {"gains": {"k_beta": 0.5, "allow_unstable": True}}})
-    assert not cfg.controller.gains.stability().locally_stable
+    gains = {"controller": {"gains": {"k_beta": 0.5, "allow_unstable": True}}}
+    cfg_file = tmp_path / "unstable.yaml"
+    cfg_file.write_text(yaml.safe_dump(gains))
+    assert not load_config(cfg_file).controller.gains.stability().locally_stable
+    out = tmp_path / "run"
+    proc = _run(
+        "--config",
+        cfg_file,
+        "--scene",
+        "small_room",
+        "--duration",
+        "5",
+        "--no-rrd",
+        "--out",
+        out,
+        "-q",
+    )
+    assert proc.returncode == 0, proc.stderr
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    assert saved["controller"]["gains"]["k_beta"] == 0.5  # the run used the unstable gains
+    assert json.loads((out / "metrics.json").read_text())["sim_time_s"] <= 5.0
 
 
 def test_help_explains_every_option():
