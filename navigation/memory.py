@@ -41,9 +41,6 @@ class EchoMemory:
         half = math.radians(arc_half_angle_deg)
         self._arc = np.linspace(-half, half, arc_samples) if arc_samples > 1 else np.zeros(1)
 
-    def clear(self) -> None:
-        self.stamp.fill(-np.inf)
-
     def echo_points(self, pose: np.ndarray, ranges: np.ndarray) -> np.ndarray:
         """Arc samples (M, 2) of the finite readings, in the pose frame."""
         hit = np.isfinite(ranges)

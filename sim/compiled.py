@@ -33,9 +33,6 @@ class Segments:
     def __len__(self) -> int:
         return len(self.a)
 
-    def take(self, idx: np.ndarray) -> Segments:
-        return Segments(self.a[idx], self.b[idx], self.n[idx], self.owner[idx])
-
 
 def _exposed_segments(polys: list[np.ndarray], owners: list[int]) -> Segments:
     """Edges of the union of the polygons: each edge minus the parts covered by another polygon."""
