@@ -70,6 +70,27 @@ def transform_poses(pose: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return out
 
 
+def compose_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a_i ⊕ b_i for poses (N, 3)."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    return np.column_stack(
+        [
+            a[:, 0] + c * b[:, 0] - s * b[:, 1],
+            a[:, 1] + s * b[:, 0] + c * b[:, 1],
+            wrap_angle(a[:, 2] + b[:, 2]),
+        ]
+    )
+
+
+def between_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise ⊖a_i ⊕ b_i for poses (N, 3): b_i expressed in frame a_i."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[:, 2] - a[:, 2])])
+
+
 # --------------------------------------------------------------------------------------------
 # Polygons
 # --------------------------------------------------------------------------------------------

@@ -20,7 +20,9 @@ from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.simulator import DriveConfig, SimConfig
 from sim.sonar import SonarConfig
 from sim.strict import StrictModel
+from slam.grid import GridConfig
 from slam.localizer import LocalizerConfig
+from slam.posegraph import GraphConfig
 
 
 class ConfigError(SceneError):
@@ -73,6 +75,8 @@ class RunConfig(StrictModel):
     controller: PostureConfig = Field(default_factory=_default_controller)
     navigation: NavigationConfig = NavigationConfig()
     localisation: LocalizerConfig = LocalizerConfig()
+    grid: GridConfig = GridConfig()
+    graph: GraphConfig = GraphConfig()
     log: LogConfig = LogConfig()
 
 

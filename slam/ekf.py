@@ -220,10 +220,10 @@ class LineEKF:
                 m.t0, m.t1 = min(m.t0, float(t.min())), max(m.t1, float(t.max()))
         return done
 
-    def update_heading(self, lines: list[Line]) -> list[tuple[int, float]]:
+    def update_heading(self, lines: list[Line]) -> list[tuple[int, float, float]]:
         """Heading-only updates from lines along the F0 axes (an orthogonal building): the
-        line's normal in F0 is taken to be the nearest quarter turn. Returns (index, NIS) of
-        the lines fused; the others failed the 1-dof gate."""
+        line's normal in F0 is taken to be the nearest quarter turn. Returns (index, NIS,
+        axis) of the lines fused; the others failed the 1-dof gate."""
         done = []
         for i, obs in enumerate(lines):
             axis = round((obs.alpha + self.pose[2]) / (math.pi / 2)) * (math.pi / 2)
@@ -241,7 +241,7 @@ class LineEKF:
                 residual=lambda a, b: np.array([[wrap_angle(float(a[0, 0] - b[0, 0]))]]),
             )
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
-            done.append((i, v * v / S))
+            done.append((i, v * v / S, axis))
         return done
 
 

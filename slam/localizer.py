@@ -102,6 +102,10 @@ class LocalizerOutput:
     nis: list[float] = field(default_factory=list)
     events: list[tuple[str, str]] = field(default_factory=list)
     corner: Corner | None = None
+    increments: tuple[float, float] = (0.0, 0.0)  # (Delta s_r, Delta s_l) of this reading [m]
+    fused: list[tuple[Line, int]] = field(default_factory=list)  # (line, map index) fused
+    headings: list[tuple[Line, float]] = field(default_factory=list)  # (line, F0 axis) fused
+    added: list[tuple[Line, int]] = field(default_factory=list)  # lines that made new walls
 
 
 class Localizer:
@@ -173,6 +177,7 @@ class Localizer:
         self.buffer.add(self.odometry.pose, self.odometry.cov, ranges)
         self._new_since_extract += int(np.isfinite(ranges).sum())
         out = LocalizerOutput(self.odometry.pose.copy(), self.f0_known, None, None)
+        out.increments = (ds_r, ds_l)
         if self._k % self.cfg.extract_every_steps == 0:
             self._extract(out)
         if self.ekf is not None:
@@ -202,10 +207,11 @@ class Localizer:
         ]
         fused = self.ekf.update(lines)
         out.nis = [nis for _, nis in fused]
+        out.fused = [(lines[m.observation], m.map_index) for m, _ in fused]
         matched = {m.observation for m, _ in fused}
         rest = [line for i, line in enumerate(lines) if i not in matched]
         if self.cfg.axis_heading:
-            self.ekf.update_heading(rest)
+            out.headings = [(rest[i], axis) for i, _, axis in self.ekf.update_heading(rest)]
         if self.known_map is None:
             self._grow_map(rest, out)
 
@@ -271,6 +277,7 @@ class Localizer:
             t = wall.along(geo.transform_points(pose, ln.endpoints()))
             wall.t0, wall.t1 = float(t.min()), float(t.max())
             self.ekf.map.append(wall)
+            out.added.append((ln, len(self.ekf.map) - 1))
             out.events.append(
                 (
                     "map_line",

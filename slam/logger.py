@@ -17,6 +17,11 @@ Entity layout of ``run.rrd`` (timelines ``step`` (sequence) and ``sim_time`` (se
     /world/F0/ekf/path/cNNN      the estimated path; /world/F0/odometry/path/cNNN dead reckoning
     /world/F0/scan               the scan buffer's points, at each line extraction
     /world/F0/lines              the walls extracted then; /world/F0/line_map the line map
+    /world/F0/grid/image         the occupancy grid (PNG, under everything else; unknown cells
+                                 transparent), every ``grid.log_every_steps`` and at the end
+    /world/F0/graph/nodes        pose-graph keyframes and their odometry edges (iSAM2, every
+                                 ``graph.log_every_keyframes``; the batch optimum at the end)
+    /world/F0/graph/path         the optimised trajectory, at the end
     /metrics/wheel_cmd           commanded wheel speeds [rad/s] (left, right)
     /metrics/goal_distance       distance to the current goal [m]
     /metrics/position_error      |EKF - truth| [m] and the 2-sigma bound (sqrt of 4 x trace)
@@ -49,6 +54,10 @@ _COL_EKF = (70, 200, 255)
 _COL_ODOM = (200, 200, 60)
 _COL_LINE = (255, 255, 255)
 _COL_MAP = (170, 120, 255)
+_COL_GRAPH = (120, 255, 160)
+_COL_GRAPH_FINAL = (40, 255, 120)
+_COL_GRID_FREE = np.array([40.0, 55.0, 75.0])
+_COL_GRID_OCC = np.array([255.0, 245.0, 215.0])
 
 
 class _PathLog:
@@ -99,6 +108,12 @@ class NullLogger:
 
     def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None: ...
 
+    def grid(self, grid) -> None: ...
+
+    def graph(self, poses: np.ndarray, final: bool = False) -> None: ...
+
+    def trajectory(self, name: str, poses: np.ndarray) -> None: ...
+
     def event(self, text: str, level: str = "INFO") -> None: ...
 
     def close(self) -> None: ...
@@ -128,6 +143,7 @@ class RerunLogger:
         self._paths: dict[str, _PathLog] = {}
         self._k = 0
         self._map_size = -1
+        self._grid_placed = False
 
     # ---------------------------------------------------------------------------------------
     def _blueprint(self, scene: CompiledScene):
@@ -338,6 +354,44 @@ class RerunLogger:
                 colors=_COL_GOAL,
                 radii=0.04,
             ),
+        )
+
+    def grid(self, grid) -> None:
+        """The occupancy grid as an RGBA PNG, one pixel per cell, placed by a transform."""
+        import cv2
+
+        rr, rec = self._rr, self._rec
+        if not self._grid_placed:
+            self._grid_placed = True
+            x0, y0 = grid.origin
+            rec.log(
+                "world/F0/grid",
+                rr.Transform3D(translation=[x0, y0, 0.0], scale=[grid.resolution] * 2 + [1.0]),
+                static=True,
+            )
+        p = grid.probability()[..., None]
+        rgb = (1.0 - p) * _COL_GRID_FREE + p * _COL_GRID_OCC
+        alpha = np.where(grid.observed(), 255, 0)[..., None]
+        rgba = np.concatenate([rgb, alpha], axis=2).astype(np.uint8)
+        ok, png = cv2.imencode(".png", rgba[..., [2, 1, 0, 3]])  # opencv wants BGRA
+        if ok:
+            rec.log(
+                "world/F0/grid/image",
+                rr.EncodedImage(contents=png.tobytes(), media_type="image/png", draw_order=-10.0),
+            )
+
+    def graph(self, poses: np.ndarray, final: bool = False) -> None:
+        """Keyframe nodes and the odometry edges between them (F0)."""
+        rr, rec = self._rr, self._rec
+        colour = _COL_GRAPH_FINAL if final else _COL_GRAPH
+        rec.log("world/F0/graph/nodes", rr.Points2D(poses[:, :2], radii=0.025, colors=colour))
+        rec.log("world/F0/graph/edges", rr.LineStrips2D([poses[:, :2]], radii=0.006, colors=colour))
+
+    def trajectory(self, name: str, poses: np.ndarray) -> None:
+        ok = np.all(np.isfinite(poses), axis=1)
+        self._rec.log(
+            f"world/F0/{name}/path",
+            self._rr.LineStrips2D([poses[ok, :2]], colors=_COL_GRAPH_FINAL, radii=0.012),
         )
 
     def event(self, text: str, level: str = "INFO") -> None:

@@ -32,8 +32,12 @@ from sim.simulator import Simulator
 from slam import metrics as mx
 from slam.config import ConfigError, RunConfig, dump_config
 from slam.files import atomic_write_text
+from slam.grid import OccupancyGrid, interpolate_poses, make_grid
 from slam.localizer import Localizer, scene_line_map
 from slam.logger import NullLogger
+from slam.mapio import save_map
+from slam.mapquality import map_quality, reference
+from slam.posegraph import GraphResult, PoseGraph
 from slam.trajectory import write_tum
 
 
@@ -59,6 +63,12 @@ class RunResult:
     f0_est_world: np.ndarray | None = None
     f0_true_world: np.ndarray | None = None
     pose_source: str = "ekf"
+    graph_f0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    graph: GraphResult | None = None
+    grid: OccupancyGrid | None = None  # the final map (from the graph poses, else the EKF's)
+    grid_poses: str = ""  # which poses built it
+    map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
+    ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
 
     @property
     def steps(self) -> int:
@@ -95,16 +105,24 @@ class RunResult:
                 out["nees_mean"] = float(np.nanmean(e))
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
-        return {
-            k: (
-                round(v, 5)
-                if isinstance(v, float) and math.isfinite(v)
-                else None
-                if isinstance(v, float)
-                else v
-            )
-            for k, v in out.items()
-        }
+        return _clean(out, 5)
+
+    def mapping_metrics(self) -> dict:
+        out: dict = {"map_from": self.grid_poses or None}
+        if self.graph is not None:
+            out["graph_ate_rmse_m"] = mx.ate_rmse(self.graph_f0, self.truth_f0)
+            ok = np.all(np.isfinite(self.graph_f0), axis=1)
+            if ok.any():
+                last = np.nonzero(ok)[0][-1]
+                out["graph_final_heading_error_deg"] = math.degrees(
+                    abs(geo.wrap_angle(float(self.graph_f0[last, 2] - self.truth_f0[last, 2])))
+                )
+            K = self.graph.key_steps
+            e = mx.nees(self.graph.optimised, self.graph.cov, self.truth_f0[K])
+            out["graph_nees_mean"] = float(np.nanmean(e)) if np.isfinite(e).any() else math.nan
+            out["graph"] = _clean(self.graph.stats)
+        out["map_quality"] = {k: _clean(v) for k, v in self.map_quality.items()}
+        return _clean(out, 5)
 
     def metrics(self) -> dict:
         return {
@@ -123,17 +141,18 @@ class RunResult:
             "collision_steps": self.collision_steps,
             "path_length_m": round(self.path_length_m, 3),
             "localisation": self.localisation_metrics(),
+            "mapping": self.mapping_metrics(),
             "mission": [_clean(asdict(s)) for s in self.outcomes],
         }
 
 
-def _clean(d: dict) -> dict:
+def _clean(d: dict, digits: int = 4) -> dict:
     """JSON-safe: NaN becomes null, floats are rounded."""
     return {
         k: (
             None
             if isinstance(v, float) and not math.isfinite(v)
-            else round(v, 4)
+            else round(v, digits)
             if isinstance(v, float)
             else v
         )
@@ -267,6 +286,11 @@ def run(
         else None
     )
     n_max = round(cfg.duration_s / sim.dt)
+    grid = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
+    graph = (
+        PoseGraph(cfg.graph, cfg.robot, cfg.localisation.odometry) if cfg.graph.enabled else None
+    )
+    n_keys_logged = 0
 
     t = np.zeros(n_max + 1)
     truth = np.zeros((n_max + 1, 3))
@@ -274,6 +298,7 @@ def run(
     ekf = np.full((n_max + 1, 3), np.nan)
     ekf_cov = np.full((n_max + 1, 3, 3), np.nan)
     cmds = np.zeros((n_max + 1, 2))
+    ranges = np.full((n_max + 1, cfg.robot.n_sonars), np.nan)
     nis: list[float] = []
     f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
@@ -300,10 +325,31 @@ def run(
         if est.corner is not None:
             f0_found_t = frame.t
             f0_est_world = geo.compose(frame.true_pose, est.corner.f0_in_base)
-        t[k], truth[k], odom[k] = frame.t, true_f0, est.odom_pose
+        t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, frame.sonar_ranges
         nis.extend(est.nis)
         if est.f0_known:
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
+            grid.update(est.pose_f0, frame.sonar_ranges)
+            if k % cfg.grid.log_every_steps == 0:
+                logger.grid(grid)
+            if graph is not None:
+                if not graph.started:
+                    graph.start(k, est.pose_f0, est.cov_f0)
+                else:
+                    new = {id(line) for line, _ in est.added}  # their wall factor says it all
+                    headings = [(ln, a) for ln, a in est.headings if id(ln) not in new]
+                    graph.step(
+                        k,
+                        *est.increments,
+                        est.pose_f0,
+                        est.fused,
+                        headings,
+                        est.added,
+                        localizer.ekf.map,
+                    )
+                    if len(graph.key_steps) >= n_keys_logged + cfg.graph.log_every_keyframes:
+                        n_keys_logged = len(graph.key_steps)
+                        logger.graph(graph.online_poses())
             if est.scan_base is not None:  # lines were extracted: the map may have changed
                 walls = _known_walls(localizer.ekf.map)
                 if len(walls) != n_walls or est.nis:  # new walls, or known ones seen further
@@ -337,9 +383,32 @@ def run(
         k += 1
         bar.update()
     bar.close()
-    logger.close()
     n = k + 1
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
+    graph_res, graph_f0 = None, np.full((n, 3), np.nan)
+    if graph is not None and graph.started:
+        graph_res = graph.finish()
+        graph_f0 = interpolate_poses(graph_res.key_steps, graph_res.optimised, odom[:n])
+    # The map: rebuilt from the smoothed trajectory; each pose source's map is measured.
+    poses = {"graph": graph_f0, "ekf": ekf[:n], "odometry": odom_f0, "truth": truth[:n]}
+    ref = reference(scene, grid) if cfg.grid.evaluate else None
+    quality, final_grid, final_from = {}, grid, "ekf"
+    for name, p in poses.items():
+        if not np.isfinite(p).any():
+            continue
+        g = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
+        g.integrate(p, ranges[:n])
+        if ref is not None:
+            quality[name] = map_quality(g, ref).as_dict()
+        if name == "graph":
+            final_grid, final_from = g, "graph"
+        if ref is None:
+            break  # only the final map is needed
+    if graph_res is not None:
+        logger.graph(graph_res.optimised, final=True)
+        logger.trajectory("graph", graph_f0)
+    logger.grid(final_grid)
+    logger.close()
     return RunResult(
         t=t[:n],
         truth_f0=truth[:n],
@@ -359,6 +428,12 @@ def run(
         f0_est_world=f0_est_world,
         f0_true_world=scene.f0_pose.copy(),
         pose_source=source,
+        graph_f0=graph_f0,
+        graph=graph_res,
+        grid=final_grid,
+        grid_poses=final_from,
+        map_quality=quality,
+        ranges=ranges[:n],
     )
 
 
@@ -373,8 +448,17 @@ def write_outputs(result: RunResult, cfg: RunConfig, out_dir: Path) -> None:
     streamed)."""
     atomic_write_text(out_dir / "config.yaml", dump_config(cfg))
     write_tum(out_dir / "truth.tum", result.t, result.truth_f0)
-    for name, poses in (("odometry", result.odometry_f0), ("ekf", result.ekf_f0)):
+    for name, poses in (
+        ("odometry", result.odometry_f0),
+        ("ekf", result.ekf_f0),
+        ("graph", result.graph_f0),
+    ):
         ok = np.all(np.isfinite(poses), axis=1)
         if ok.any():
             write_tum(out_dir / f"{name}.tum", result.t[ok], poses[ok])
+    if result.grid is not None and result.grid.observed().any():
+        g = result.grid
+        save_map(
+            out_dir, g.logodds, g.resolution, g.origin, g.cfg.occupied_thresh, g.cfg.free_thresh
+        )
     atomic_write_text(out_dir / "metrics.json", json.dumps(result.metrics(), indent=2) + "\n")

@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from slam.config import load_config
+from slam.mapio import load_map
 from slam.rrd import summarize_rrd
 from slam.trajectory import read_tum
 
@@ -33,6 +34,12 @@ def test_run_folder_contents(small_run):
     assert sorted(p.name for p in small_run.iterdir()) == [
         "config.yaml",
         "ekf.tum",
+        "graph.tum",
+        "logodds.npy",
+        "map.pgm",
+        "map.yaml",
+        "map_scale.png",
+        "map_scale.yaml",
         "metrics.json",
         "odometry.tum",
         "run.rrd",
@@ -84,8 +91,25 @@ def test_rrd_has_the_expected_entities_and_steps(small_run):
         assert s[entity].temporal_rows >= 1, entity
     assert any(p.startswith("/world/F0/ekf/path/c") for p in s)
     assert any(p.startswith("/world/F0/odometry/path/c") for p in s)
+    # The grid as it grows (and once at the end), the pose graph, the optimised trajectory.
+    assert s["/world/F0/grid"].static_rows == 1
+    assert s["/world/F0/grid/image"].temporal_rows >= 2
+    for entity in ["/world/F0/graph/nodes", "/world/F0/graph/edges", "/world/F0/graph/path"]:
+        assert s[entity].temporal_rows >= 1, entity
     assert s["/log"].temporal_rows >= 3  # two goals reached + mission complete
     assert 0 in s["/world/F0/goal"].steps
+
+
+def test_the_map_files_load_back_as_the_grid(small_run):
+    lo = np.load(small_run / "logodds.npy")
+    m = load_map(small_run / "map.yaml")
+    assert m.data.shape == lo.shape and m.resolution == 0.05
+    occupied, free = lo > np.log(0.65 / 0.35), lo < np.log(0.196 / 0.804)
+    assert np.array_equal(m.data == 100, occupied) and np.array_equal(m.data == 0, free)
+    assert np.array_equal(m.data == -1, ~occupied & ~free)
+    assert occupied.sum() > 100 and free.sum() > 1000
+    meta = yaml.safe_load((small_run / "map.yaml").read_text())
+    assert meta["free_thresh"] == 0.196 and meta["negate"] == 0
 
 
 def test_config_reproduces_the_run(small_run, tmp_path):

@@ -1,0 +1,238 @@
+"""Log-odds occupancy grid in F0 with a sonar inverse model.
+
+Each reading of a sonar with a cone of half-angle ``h`` says, for a cell at distance ``rho``
+from the transducer and angle ``phi`` off the beam axis (Thrun, Burgard & Fox 2005, Table 9.2,
+with Elfes' arc profile for the hit):
+
+* ``|phi| > h``: nothing (the cell is outside the cone);
+* ``rho < z - t/2``: free, ``l_free`` (the echo came from further away, so the cone was empty);
+* ``|rho - z| <= t/2``: occupied somewhere on this arc. A sonar return says only that the
+  nearest surface in the cone is at ``z``, not where on the arc; the hit is spread along it,
+  strongest on the axis, ``l_hit * (1 - (phi / h)^2)``, and never below ``logit(p_hit_edge)``;
+* beyond ``z + t/2``: nothing (hidden behind the obstacle).
+
+``t`` is the obstacle thickness. A reading without an echo (``inf``) may clear the cone up to
+``clear_range_m`` (configurable, off by default: the sonar also stays silent when a wall is
+near but seen beyond the 45 deg incidence limit, so ``inf`` does not mean "empty").
+
+Log-odds add up (l += inverse model - l0, with l0 = 0) and are clamped to ``[clamp_min,
+clamp_max]``. The update is vectorised over the 16 sonars and the cells of a fixed window
+around the robot; no Python loop runs over cells.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from sim import geometry as geo
+from sim.strict import StrictModel
+
+
+def logit(p: float) -> float:
+    return math.log(p / (1.0 - p))
+
+
+class GridConfig(StrictModel):
+    resolution_m: float = Field(0.05, gt=0, le=1.0, description="cell side [m]")
+    # Tuned on the tour with the true poses (seeds 0-3, F1 of occupied cells against the scene):
+    # p_hit 0.65 / t 0.1 m gave 0.62, 0.6 / 0.05 m 0.75, 0.58 / 0.05 m 0.79 (precision 0.74,
+    # recall 0.86), 0.55 / 0.05 m 0.81 with recall down to 0.80. Weak hits need several views.
+    p_hit: float = Field(
+        0.58, gt=0.5, lt=1, description="occupancy of a cell on the beam axis at z"
+    )
+    p_hit_edge: float = Field(0.5, ge=0.5, lt=1, description="... at the edge of the cone")
+    p_free: float = Field(0.4, gt=0, lt=0.5, description="occupancy of a cell before the echo")
+    thickness_m: float = Field(0.05, gt=0, description="obstacle thickness t (the hit arc's width)")
+    clamp_min: float = Field(-2.0, lt=0)
+    clamp_max: float = Field(3.5, gt=0)
+    clear_on_inf: bool = Field(False, description="a reading without echo clears its cone")
+    clear_range_m: float | None = Field(
+        None, gt=0, description="... up to this range (None: the sonar's maximum range)"
+    )
+    margin_m: float = Field(0.5, ge=0, description="the grid covers the scene plus this margin")
+    occupied_thresh: float = Field(0.65, gt=0, lt=1, description="p above this is occupied")
+    free_thresh: float = Field(0.196, gt=0, lt=1, description="p below this is free")
+    log_every_steps: int = Field(100, ge=1, description="send the grid to the .rrd every N steps")
+    evaluate: bool = Field(
+        True,
+        description="after the run, measure the maps built from each pose source against the "
+        "scene (graph, EKF, odometry, truth)",
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> GridConfig:
+        if self.p_hit_edge > self.p_hit:
+            raise ValueError("p_hit_edge must not exceed p_hit")
+        if self.free_thresh >= self.occupied_thresh:
+            raise ValueError("free_thresh must be smaller than occupied_thresh")
+        return self
+
+
+class OccupancyGrid:
+    """The grid: ``logodds[row, col]``, row 0 at the smallest y; cell (r, c) has its centre at
+    ``origin + ((c + 0.5) res, (r + 0.5) res)`` in F0 (the map_server convention)."""
+
+    def __init__(
+        self,
+        extent: tuple[float, float, float, float],
+        cfg: GridConfig,
+        sonar_xy: np.ndarray,
+        sonar_yaw: np.ndarray,
+        cone_half_angle_rad: float,
+        range_max_m: float,
+    ):
+        self.cfg = cfg
+        res = cfg.resolution_m
+        xmin, xmax, ymin, ymax = extent
+        m = cfg.margin_m
+        self.origin = np.array(
+            [math.floor((xmin - m) / res) * res, math.floor((ymin - m) / res) * res]
+        )
+        self.width = math.ceil((xmax + m - self.origin[0]) / res)
+        self.height = math.ceil((ymax + m - self.origin[1]) / res)
+        self.logodds = np.zeros((self.height, self.width), dtype=np.float32)
+        self.sonar_xy = np.asarray(sonar_xy, dtype=float)
+        self.sonar_yaw = np.asarray(sonar_yaw, dtype=float)
+        self.half = float(cone_half_angle_rad)
+        self.range_max = float(range_max_m)
+        self.clear_range = cfg.clear_range_m or range_max_m
+        self.l_hit, self.l_edge = logit(cfg.p_hit), logit(cfg.p_hit_edge)
+        self.l_free = logit(cfg.p_free)
+        # The box that holds one cone: the sector of radius R and half-angle h lies within
+        # sqrt(5/4 - cos h) R of the point R/2 along its axis (1.07 R across for h = 15 deg).
+        reach = max(range_max_m, self.clear_range) + 0.5 * cfg.thickness_m
+        across = 2.0 * max(0.5, math.sqrt(1.25 - math.cos(self.half))) * reach
+        self._box = math.ceil(across / res) + 2
+        self._steps = np.arange(self._box)
+        self._cos_half = math.cos(self.half)
+
+    @property
+    def resolution(self) -> float:
+        return self.cfg.resolution_m
+
+    def reset(self) -> None:
+        self.logodds[:] = 0.0
+
+    def cell_of(self, xy: np.ndarray) -> np.ndarray:
+        """(row, col) integer indices of points (N, 2) in F0 (may be outside the grid)."""
+        ij = np.floor((np.asarray(xy, dtype=float) - self.origin) / self.resolution).astype(int)
+        return ij[..., ::-1]
+
+    def cell_centres(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = self.resolution
+        return self.origin[0] + (cols + 0.5) * res, self.origin[1] + (rows + 0.5) * res
+
+    # ---------------------------------------------------------------------------------------
+    def inverse_model(self, pose: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The log-odds change of one reading of all sonars at ``pose`` (F0): flat cell
+        indices into ``logodds`` and their increments (a cell may appear once per sonar)."""
+        ranges = np.asarray(ranges, dtype=float)
+        echo = np.isfinite(ranges)
+        use = echo | (self.cfg.clear_on_inf & ~np.isnan(ranges))
+        if not use.any() or not np.all(np.isfinite(pose)):
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
+        z = np.where(echo, ranges, self.clear_range)[use]
+        hit = echo[use]
+        res, half_t = self.resolution, 0.5 * self.cfg.thickness_m
+        # Sensor positions and beam directions in F0.
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        sxy = self.sonar_xy[use] @ np.array([[c, s], [-s, c]]) + pose[:2]
+        yaw = self.sonar_yaw[use] + pose[2]
+        u = np.column_stack([np.cos(yaw), np.sin(yaw)])
+        # Each cone lies in a box of side ~1.07 R around the point R/2 along its axis.
+        centre = sxy + 0.5 * (z + half_t)[:, None] * u
+        start = self.cell_of(centre) - self._box // 2  # (S, 2) row, col
+        rows = start[:, 0, None] + self._steps  # (S, B)
+        cols = start[:, 1, None] + self._steps
+        xs = self.origin[0] + (cols + 0.5) * res - sxy[:, 0, None]
+        ys = self.origin[1] + (rows + 0.5) * res - sxy[:, 1, None]
+        dx, dy = xs[:, None, :], ys[:, :, None]  # (S, 1, B), (S, B, 1)
+        rho = np.sqrt(dx * dx + dy * dy)  # (S, B, B)
+        cos_phi = (dx * u[:, 0, None, None] + dy * u[:, 1, None, None]) / np.maximum(rho, 1e-9)
+        zz = z[:, None, None]
+        inside = (cos_phi >= self._cos_half) & (rho < zz + half_t)
+        hits = hit[:, None, None]
+        occ = inside & (rho >= zz - half_t) & hits
+        free = inside & (rho < np.where(hits, zz - half_t, zz))  # no echo: clear up to z
+        sel = free | occ
+        sel &= (rows[:, :, None] >= 0) & (rows[:, :, None] < self.height)
+        sel &= (cols[:, None, :] >= 0) & (cols[:, None, :] < self.width)
+        flat = (rows[:, :, None] * self.width + cols[:, None, :])[sel]
+        # The hit's arc profile 1 - (phi / h)^2, never below the edge value.
+        phi = np.arccos(np.clip(cos_phi[sel], -1.0, 1.0))
+        w_hit = np.maximum(self.l_hit * (1.0 - (phi / self.half) ** 2), self.l_edge)
+        value = np.where(occ[sel], w_hit, self.l_free).astype(np.float32)
+        return flat, value
+
+    def update(self, pose: np.ndarray, ranges: np.ndarray) -> None:
+        """Fuse one reading of all sonars taken at ``pose`` (F0)."""
+        flat, value = self.inverse_model(pose, ranges)
+        if len(flat) == 0:
+            return
+        grid = self.logodds.reshape(-1)
+        np.add.at(grid, flat, value)
+        grid[flat] = np.clip(grid[flat], self.cfg.clamp_min, self.cfg.clamp_max)
+
+    def integrate(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
+        """Fuse a whole run: poses (N, 3) in F0 (rows with NaN are skipped) and ranges (N, S)."""
+        for p, z in zip(poses, ranges, strict=True):
+            self.update(p, z)
+        return self
+
+    # ---------------------------------------------------------------------------------------
+    def probability(self) -> np.ndarray:
+        """p(occupied) per cell (0.5 where nothing was observed)."""
+        return 1.0 - 1.0 / (1.0 + np.exp(self.logodds.astype(np.float64)))
+
+    def observed(self) -> np.ndarray:
+        return self.logodds != 0.0
+
+    def occupied(self) -> np.ndarray:
+        return self.logodds > logit(self.cfg.occupied_thresh)
+
+    def trinary(self) -> np.ndarray:
+        """ROS OccupancyGrid values per cell: 100 occupied, 0 free, -1 unknown (int8)."""
+        p = self.probability()
+        out = np.full(p.shape, -1, dtype=np.int8)
+        out[p > self.cfg.occupied_thresh] = 100
+        out[p < self.cfg.free_thresh] = 0
+        return out
+
+    def extent(self) -> tuple[float, float, float, float]:
+        x0, y0 = self.origin
+        res = self.resolution
+        return (x0, x0 + self.width * res, y0, y0 + self.height * res)
+
+
+def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:
+    """A grid over ``extent`` (F0) for ``robot``'s sonars with ``sonar_cfg``'s cone and range."""
+    return OccupancyGrid(
+        extent,
+        cfg,
+        robot.sonar_xy,
+        robot.sonar_yaw,
+        math.radians(sonar_cfg.cone_half_angle_deg),
+        sonar_cfg.range_max_m,
+    )
+
+
+def interpolate_poses(
+    key_steps: np.ndarray, key_poses: np.ndarray, odometry: np.ndarray
+) -> np.ndarray:
+    """Poses for every step from keyframe poses: step k takes the last keyframe i at or before
+    it and adds the odometry motion since, x_k = X_i (+) (O_i^-1 (+) O_k). Steps before the
+    first keyframe are NaN. ``odometry`` (N, 3) in any fixed frame; ``key_steps`` increasing."""
+    n = len(odometry)
+    out = np.full((n, 3), np.nan)
+    if len(key_steps) == 0:
+        return out
+    k = np.arange(n)
+    i = np.searchsorted(key_steps, k, side="right") - 1
+    ok = i >= 0
+    i = i[ok]
+    rel = geo.between_many(odometry[key_steps[i]], odometry[ok])
+    out[ok] = geo.compose_many(key_poses[i], rel)
+    return out

@@ -1,0 +1,312 @@
+"""Pose-graph smoothing in F0 with GTSAM: odometry between keyframes, wall lines as factors.
+
+Keyframes are taken every ``keyframe_m`` of travel or ``keyframe_deg`` of turn, and at every
+step where the localiser fused a line (so that each line factor sits on the pose it was seen
+from). Factors:
+
+* a prior on the first keyframe: the pose and covariance the F0 bootstrap gave the EKF;
+* ``BetweenFactorPose2`` between consecutive keyframes: the relative motion integrated from the
+  wheel increments with the (k_r, k_l) model, its covariance mapped into the body frame of the
+  end pose (gtsam's tangent space), floored so that a robot standing still is not a singular
+  constraint;
+* a line observed in the base frame, matched (by the EKF's gated one-to-one association) to a
+  map wall: a unary ``CustomFactor`` for a wall with a fixed (alpha, r) (the two F0 walls, or
+  every wall of a known map), a binary one to an (alpha, r) landmark (``Vector2``) for a wall
+  found during the run. Snapped walls (indoor walls along the F0 axes) have a prior on alpha;
+* a line fused only for its heading (it matched no wall, its direction is the nearest F0 axis):
+  a unary 1-dof factor on theta.
+
+Line factors use a robust kernel (Huber by default, Cauchy as an option). The measurement
+model and its Jacobian are the EKF's (``slam.ekf.predict_line``); gtsam wants the Jacobian in
+the pose's local (body) coordinates, H = J_world blockdiag(R(theta), 1).
+
+iSAM2 runs online (only the new factors and values go into each update); at the end a
+Levenberg-Marquardt batch optimisation starts from the iSAM2 estimate, and the marginal
+covariances of the keyframes are computed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import L, X
+from pydantic import Field
+
+from sim.geometry import wrap_angle
+from sim.strict import StrictModel
+from slam.ekf import MapLine, map_line_jacobian, predict_line
+from slam.lines import Line
+from slam.odometry import OdometryConfig, propagate
+
+
+class GraphConfig(StrictModel):
+    enabled: bool = Field(True, description="build and optimise the pose graph")
+    keyframe_m: float = Field(0.2, gt=0, description="a keyframe every this much travel [m]")
+    keyframe_deg: float = Field(10.0, gt=0, description="... or this much turn [deg]")
+    robust: Literal["huber", "cauchy", "none"] = Field("huber", description="line-factor kernel")
+    huber_k: float = Field(1.345, gt=0)
+    cauchy_k: float = Field(2.3849, gt=0)
+    relinearize_threshold: float = Field(0.1, gt=0)
+    relinearize_skip: int = Field(1, ge=1)
+    wall_axis_sigma_deg: float = Field(
+        0.25, gt=0, description="prior on the angle of walls snapped to the F0 axes"
+    )
+    motion_sigma_floor_m: float = Field(1e-3, gt=0)
+    motion_sigma_floor_deg: float = Field(0.05, gt=0)
+    batch_max_iterations: int = Field(100, ge=1)
+    marginals: bool = Field(True, description="marginal covariances of the optimised keyframes")
+    log_every_keyframes: int = Field(25, ge=1, description="send the graph to the .rrd every N")
+
+
+def _body(theta: float) -> np.ndarray:
+    """blockdiag(R(theta)^T, 1): world-frame perturbations of a pose into its body frame."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def line_error(pose: np.ndarray, wall: MapLine, obs: Line):
+    """Residual h(pose, wall) - z (angle wrapped) and its Jacobians: (e, H_pose_body, H_wall)."""
+    z_hat, H = predict_line(pose, wall)
+    e = np.array([wrap_angle(float(z_hat[0] - obs.alpha)), z_hat[1] - obs.r])
+    H_body = H @ _body(pose[2]).T  # J_world blockdiag(R(theta), 1)
+    return e, H_body, map_line_jacobian(pose, wall)
+
+
+def _pose_of(p) -> np.ndarray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def _pose(values, key) -> np.ndarray:
+    return _pose_of(values.atPose2(key))
+
+
+@dataclass
+class GraphResult:
+    key_steps: np.ndarray  # (K,) control step of each keyframe
+    online: np.ndarray  # (K, 3) iSAM2 estimate at the end of the run
+    optimised: np.ndarray  # (K, 3) after the batch optimisation
+    cov: np.ndarray  # (K, 3, 3) marginal covariances, F0 axes (NaN if not computed)
+    stats: dict = field(default_factory=dict)
+
+
+class PoseGraph:
+    """Feed it every control step after F0 is known (``step``); ``finish`` optimises."""
+
+    def __init__(self, cfg: GraphConfig, robot, odometry: OdometryConfig):
+        self.cfg = cfg
+        self.track, self.offset = robot.track_m, robot.axle_offset_m
+        self.odometry = odometry
+        self.graph = gtsam.NonlinearFactorGraph()  # every factor, for the batch at the end
+        self.initial = gtsam.Values()
+        p = gtsam.ISAM2Params()
+        p.setRelinearizeThreshold(cfg.relinearize_threshold)
+        p.relinearizeSkip = cfg.relinearize_skip
+        self.isam = gtsam.ISAM2(p)
+        self._new_f = gtsam.NonlinearFactorGraph()
+        self._new_v = gtsam.Values()
+        self.key_steps: list[int] = []
+        self.landmarks: set[int] = set()
+        self._rel = np.zeros(3)
+        self._rel_cov = np.zeros((3, 3))
+        self._isam_s: list[float] = []
+        self.n_line = self.n_heading = 0
+        if cfg.robust == "huber":
+            self._kernel = gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k)
+        elif cfg.robust == "cauchy":
+            self._kernel = gtsam.noiseModel.mEstimator.Cauchy.Create(cfg.cauchy_k)
+        else:
+            self._kernel = None
+
+    @property
+    def started(self) -> bool:
+        return bool(self.key_steps)
+
+    def _noise(self, cov: np.ndarray, robust: bool):
+        base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
+        if robust and self._kernel is not None:
+            return gtsam.noiseModel.Robust.Create(self._kernel, base)
+        return base
+
+    def _add(self, factor) -> None:
+        self.graph.add(factor)
+        self._new_f.add(factor)
+
+    # ---------------------------------------------------------------------------------------
+    def start(self, k: int, pose_f0: np.ndarray, cov_f0: np.ndarray) -> None:
+        """The first keyframe at step ``k`` with the F0 bootstrap's pose and covariance."""
+        B = _body(pose_f0[2])
+        self._keyframe(k, pose_f0)
+        self._add(
+            gtsam.PriorFactorPose2(
+                X(0), gtsam.Pose2(*pose_f0), self._noise(B @ cov_f0 @ B.T, False)
+            )
+        )
+        self._flush()
+
+    def _keyframe(self, k: int, guess: np.ndarray) -> int:
+        i = len(self.key_steps)
+        self.key_steps.append(k)
+        v = gtsam.Pose2(*guess)
+        self.initial.insert(X(i), v)
+        self._new_v.insert(X(i), v)
+        return i
+
+    def step(
+        self,
+        k: int,
+        ds_r: float,
+        ds_l: float,
+        guess_f0: np.ndarray,
+        fused: list[tuple[Line, int]],
+        headings: list[tuple[Line, float]],
+        added: list[tuple[Line, int]],
+        line_map: list[MapLine],
+    ) -> bool:
+        """One control step: the wheel increments, the EKF pose (the new keyframe's initial
+        value), the lines fused with map walls (index), fused for heading only (axis) and the
+        lines that created new walls. Returns whether a keyframe was made."""
+        self._rel, F, Q = propagate(self._rel, ds_r, ds_l, self.track, self.offset, self.odometry)
+        self._rel_cov = F @ self._rel_cov @ F.T + Q
+        observed = bool(fused or headings or added)
+        moved = math.hypot(*self._rel[:2]) >= self.cfg.keyframe_m or abs(
+            self._rel[2]
+        ) >= math.radians(self.cfg.keyframe_deg)
+        if not (observed or moved):
+            return False
+        i = self._keyframe(k, guess_f0)
+        B = _body(self._rel[2])
+        floor = np.diag(
+            [self.cfg.motion_sigma_floor_m**2] * 2
+            + [math.radians(self.cfg.motion_sigma_floor_deg) ** 2]
+        )
+        self._add(
+            gtsam.BetweenFactorPose2(
+                X(i - 1),
+                X(i),
+                gtsam.Pose2(*self._rel),
+                self._noise(B @ self._rel_cov @ B.T + floor, False),
+            )
+        )
+        self._rel, self._rel_cov = np.zeros(3), np.zeros((3, 3))
+        for _, j in added:
+            self._new_landmark(j, line_map[j])
+        for obs, j in [*fused, *added]:
+            self._line_factor(i, obs, j, line_map[j])
+        for obs, axis in headings:
+            self._heading_factor(i, obs, axis)
+        self._flush()
+        return True
+
+    def _flush(self) -> None:
+        """One iSAM2 update with the factors and values added since the last one."""
+        t0 = time.perf_counter()
+        self.isam.update(self._new_f, self._new_v)
+        self._isam_s.append(time.perf_counter() - t0)
+        self._new_f = gtsam.NonlinearFactorGraph()
+        self._new_v = gtsam.Values()
+
+    def _new_landmark(self, j: int, wall: MapLine) -> None:
+        if j in self.landmarks:
+            return
+        self.landmarks.add(j)
+        v = np.array([wall.alpha, wall.r])
+        self.initial.insert(L(j), v)
+        self._new_v.insert(L(j), v)
+        axis = round(wall.alpha / (math.pi / 2)) * (math.pi / 2)
+        if abs(wrap_angle(wall.alpha - axis)) < 1e-9:  # snapped to an F0 axis
+            sig = np.array([math.radians(self.cfg.wall_axis_sigma_deg), 100.0])
+            self._add(gtsam.PriorFactorVector(L(j), v, gtsam.noiseModel.Diagonal.Sigmas(sig)))
+
+    def _line_factor(self, i: int, obs: Line, j: int, wall: MapLine) -> None:
+        noise = self._noise(obs.cov, True)
+        self.n_line += 1
+        if wall.cov is None:  # a wall with a fixed (alpha, r): unary
+            fixed = MapLine(wall.alpha, wall.r, facing=wall.facing)
+
+            def unary(this, values, H, obs=obs, fixed=fixed):
+                e, Hp, _ = line_error(_pose(values, this.keys()[0]), fixed, obs)
+                if H is not None:
+                    H[0] = Hp
+                return e
+
+            self._add(gtsam.CustomFactor(noise, [X(i)], unary))
+            return
+        self._new_landmark(j, wall)
+
+        def binary(this, values, H, obs=obs, facing=wall.facing):
+            keys = this.keys()
+            a, r = values.atVector(keys[1])
+            e, Hp, Hw = line_error(_pose(values, keys[0]), MapLine(a, r, facing=facing), obs)
+            if H is not None:
+                H[0], H[1] = Hp, Hw
+            return e
+
+        self._add(gtsam.CustomFactor(noise, [X(i), L(j)], binary))
+
+    def _heading_factor(self, i: int, obs: Line, axis: float) -> None:
+        noise = self._noise(obs.cov[:1, :1], True)
+        self.n_heading += 1
+
+        def heading(this, values, H, obs=obs, axis=axis):
+            th = values.atPose2(this.keys()[0]).theta()
+            if H is not None:
+                H[0] = np.array([[0.0, 0.0, -1.0]])
+            return np.array([wrap_angle(axis - th - obs.alpha)])
+
+        self._add(gtsam.CustomFactor(noise, [X(i)], heading))
+
+    # ---------------------------------------------------------------------------------------
+    def online_pose(self) -> np.ndarray:
+        """The iSAM2 estimate of the latest keyframe."""
+        return _pose_of(self.isam.calculateEstimatePose2(X(len(self.key_steps) - 1)))
+
+    def online_poses(self) -> np.ndarray:
+        est = self.isam.calculateEstimate()
+        return np.array([_pose(est, X(i)) for i in range(len(self.key_steps))])
+
+    def finish(self) -> GraphResult:
+        """Batch Levenberg-Marquardt from the iSAM2 estimate, then the marginals."""
+        n = len(self.key_steps)
+        online = self.online_poses()
+        start = self.isam.calculateEstimate()
+        t0 = time.perf_counter()
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(self.cfg.batch_max_iterations)
+        stats: dict = {}
+        try:
+            opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
+            values = opt.optimize()
+            stats["batch_iterations"] = opt.iterations()
+        except RuntimeError as e:  # an indeterminant system: keep the iSAM2 estimate
+            values = start
+            stats["batch_error"] = str(e).splitlines()[0]
+        stats["batch_s"] = time.perf_counter() - t0
+        optimised = np.array([_pose(values, X(i)) for i in range(n)])
+        cov = np.full((n, 3, 3), np.nan)
+        if self.cfg.marginals:
+            t0 = time.perf_counter()
+            try:
+                marg = gtsam.Marginals(self.graph, values)
+                for i in range(n):
+                    B = _body(optimised[i, 2])
+                    cov[i] = B.T @ marg.marginalCovariance(X(i)) @ B  # body -> F0 axes
+            except RuntimeError as e:
+                stats["marginals_error"] = str(e).splitlines()[0]
+            stats["marginals_s"] = time.perf_counter() - t0
+        stats.update(
+            keyframes=n,
+            landmarks=len(self.landmarks),
+            line_factors=self.n_line,
+            heading_factors=self.n_heading,
+            factors=self.graph.size(),
+            error_initial=self.graph.error(self.initial),
+            error_final=self.graph.error(values),
+            isam2_update_median_ms=1e3 * float(np.median(self._isam_s)) if self._isam_s else None,
+            isam2_update_max_ms=1e3 * float(np.max(self._isam_s)) if self._isam_s else None,
+        )
+        return GraphResult(np.array(self.key_steps), online, optimised, cov, stats)

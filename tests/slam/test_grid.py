@@ -1,0 +1,121 @@
+"""Occupancy grid: the sonar inverse model cell by cell, clamping, pose interpolation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim import geometry as geo
+from slam.grid import GridConfig, OccupancyGrid, interpolate_poses, logit
+
+RES = 0.05
+
+
+def _one_sonar_grid(**cfg) -> OccupancyGrid:
+    """A 4 x 4 m grid and a single sonar at the robot's reference point, looking along +x."""
+    return OccupancyGrid(
+        (0.0, 4.0, 0.0, 4.0),
+        GridConfig(margin_m=0.0, **cfg),
+        sonar_xy=np.zeros((1, 2)),
+        sonar_yaw=np.zeros(1),
+        cone_half_angle_rad=math.radians(15.0),
+        range_max_m=1.0,
+    )
+
+
+def _value_at(g: OccupancyGrid, x: float, y: float) -> float:
+    r, c = g.cell_of(np.array([x, y]))
+    return float(g.logodds[r, c])
+
+
+def test_a_single_reading_frees_the_cone_marks_the_arc_and_leaves_the_rest():
+    g = _one_sonar_grid(thickness_m=0.1, p_free=0.4, p_hit=0.65, p_hit_edge=0.55)
+    pose = np.array([1.0 + RES / 2, 2.0 + RES / 2, 0.0])  # on a cell centre
+    g.update(pose, np.array([0.6]))
+    l_free, l_hit, l_edge = logit(0.4), logit(0.65), logit(0.55)
+    x0, y0 = pose[:2]
+    # Free: on the axis before the echo, and inside the cone off the axis.
+    assert _value_at(g, x0 + 0.3, y0) == pytest.approx(l_free)
+    assert _value_at(g, x0 + 0.4, y0 + 0.4 * math.tan(math.radians(10))) == pytest.approx(l_free)
+    # Occupied: the arc at 0.6 m, l_hit (1 - (phi/h)^2) at angle phi off the axis, never
+    # below l_edge.
+    h = math.radians(15)
+    for deg in (0, 6, 10, 14):
+        a = math.radians(deg)
+        r, c = g.cell_of(np.array([x0 + 0.6 * math.cos(a), y0 + 0.6 * math.sin(a)]))
+        xc, yc = g.cell_centres(r, c)
+        phi = abs(math.atan2(yc - y0, xc - x0))
+        expected = max(l_hit * (1 - (phi / h) ** 2), l_edge)
+        assert g.logodds[r, c] == pytest.approx(expected, rel=1e-4)
+    # Untouched: behind the obstacle, outside the cone, behind the sensor.
+    assert _value_at(g, x0 + 0.8, y0) == 0.0
+    assert _value_at(g, x0 + 0.4, y0 + 0.4 * math.tan(math.radians(25))) == 0.0
+    assert _value_at(g, x0 - 0.3, y0) == 0.0
+    # Every changed cell lies in the cone up to the far edge of the arc.
+    rows, cols = np.nonzero(g.logodds)
+    xs, ys = g.cell_centres(rows, cols)
+    rho = np.hypot(xs - x0, ys - y0)
+    phi = np.abs(np.arctan2(ys - y0, xs - x0))
+    assert np.all(rho <= 0.6 + 0.05 + 1e-9)
+    assert np.all(phi <= math.radians(15) + 1e-9)
+
+
+def test_no_echo_changes_nothing_unless_clearing_is_asked_for():
+    g = _one_sonar_grid()
+    pose = np.array([1.0, 2.0, 0.3])
+    g.update(pose, np.array([np.inf]))
+    assert not g.observed().any()
+    g = _one_sonar_grid(clear_on_inf=True, clear_range_m=0.5)
+    g.update(pose, np.array([np.inf]))
+    rows, cols = np.nonzero(g.logodds)
+    xs, ys = g.cell_centres(rows, cols)
+    assert len(rows) >= 20  # the sector h R^2 = 0.065 m^2 is 26 cells
+    assert np.all(g.logodds[rows, cols] < 0)  # free only: nothing was hit
+    assert np.all(np.hypot(xs - pose[0], ys - pose[1]) < 0.5)
+
+
+def test_nan_readings_and_poses_are_ignored():
+    g = _one_sonar_grid(clear_on_inf=True)
+    g.update(np.array([1.0, 2.0, 0.0]), np.array([np.nan]))
+    g.update(np.array([np.nan, 2.0, 0.0]), np.array([0.5]))
+    assert not g.observed().any()
+
+
+def test_log_odds_are_clamped():
+    g = _one_sonar_grid(clamp_min=-2.0, clamp_max=3.5)
+    pose = np.array([1.0 + RES / 2, 2.0 + RES / 2, 0.0])
+    for _ in range(100):
+        g.update(pose, np.array([0.6]))
+    assert g.logodds.max() == pytest.approx(3.5)
+    assert g.logodds.min() == pytest.approx(-2.0)
+    assert _value_at(g, pose[0] + 0.6, pose[1]) == pytest.approx(3.5)
+
+
+def test_the_cone_follows_the_robot_pose_and_the_sonar_mounting():
+    g = OccupancyGrid(
+        (0.0, 4.0, 0.0, 4.0),
+        GridConfig(margin_m=0.0, thickness_m=0.1),
+        sonar_xy=np.array([[0.2, 0.1]]),
+        sonar_yaw=np.array([math.pi / 2]),  # looking left
+        cone_half_angle_rad=math.radians(15.0),
+        range_max_m=1.0,
+    )
+    pose = np.array([2.0, 2.0, math.pi / 2])  # facing +y: the sonar looks along -x
+    g.update(pose, np.array([0.5]))
+    sensor = geo.transform_points(pose, np.array([[0.2, 0.1]]))[0]
+    assert _value_at(g, sensor[0] - 0.5, sensor[1]) > 0  # the hit, 0.5 m towards -x
+    assert _value_at(g, sensor[0] - 0.25, sensor[1]) < 0
+    assert _value_at(g, sensor[0] + 0.25, sensor[1]) == 0.0
+
+
+def test_interpolation_adds_the_odometry_motion_since_the_keyframe():
+    rng = np.random.default_rng(0)
+    odom = np.cumsum(rng.normal(0, 0.05, (50, 3)), axis=0)
+    correction = np.array([0.3, -0.2, 0.1])  # the keyframes moved by one rigid correction
+    keys = np.array([5, 20, 35])
+    key_poses = geo.transform_poses(correction, odom[keys])
+    out = interpolate_poses(keys, key_poses, odom)
+    assert np.all(np.isnan(out[:5]))
+    np.testing.assert_allclose(out[5:], geo.transform_poses(correction, odom[5:]), atol=1e-12)

@@ -1,0 +1,32 @@
+"""Mapping end to end: a seeded run on the small room, the map and the smoothed trajectory."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slam import pipeline
+from slam.config import RunConfig
+
+
+def test_small_room_map_and_pose_graph():
+    graph_ate, f1 = [], []
+    for seed in range(3):
+        cfg = RunConfig(scene="small_room", seed=seed, localisation={"pose_source": "ekf"})
+        result = pipeline.run(cfg)
+        m = result.metrics()["mapping"]
+        loc = result.metrics()["localisation"]
+        q = m["map_quality"]
+        assert m["map_from"] == "graph"
+        assert m["graph"]["keyframes"] > 20 and m["graph"]["line_factors"] > 5
+        assert m["graph_ate_rmse_m"] < 0.05
+        graph_ate.append(m["graph_ate_rmse_m"] / loc["ekf_ate_rmse_m"])
+        # The map from the smoothed poses is close to the one from the true poses.
+        assert q["graph"]["f1"] > 0.75 and q["graph"]["chamfer_m"] < 0.05
+        assert q["truth"]["f1"] > 0.8
+        assert q["graph"]["f1"] > q["odometry"]["f1"] - 0.02
+        f1.append(q["graph"]["f1"])
+        # Keyframe poses: the interpolated trajectory passes through them.
+        K = result.graph.key_steps
+        np.testing.assert_allclose(result.graph_f0[K], result.graph.optimised, atol=1e-9)
+    assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.25-0.56)
+    assert np.mean(f1) > 0.8
