@@ -106,6 +106,7 @@ class LocalizerOutput:
     fused: list[tuple[Line, int]] = field(default_factory=list)  # (line, map index) fused
     headings: list[tuple[Line, float]] = field(default_factory=list)  # (line, F0 axis) fused
     added: list[tuple[Line, int]] = field(default_factory=list)  # lines that made new walls
+    candidates: list[Line] = field(default_factory=list)  # every line long enough for updates
 
 
 class Localizer:
@@ -205,6 +206,7 @@ class Localizer:
             if ln.n_points >= self.cfg.update_min_points
             and ln.length >= self.cfg.update_min_length_m
         ]
+        out.candidates = lines
         fused = self.ekf.update(lines)
         out.nis = [nis for _, nis in fused]
         out.fused = [(lines[m.observation], m.map_index) for m, _ in fused]

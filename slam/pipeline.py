@@ -346,6 +346,7 @@ def run(
                         headings,
                         est.added,
                         localizer.ekf.map,
+                        est.candidates,
                     )
                     if len(graph.key_steps) >= n_keys_logged + cfg.graph.log_every_keyframes:
                         n_keys_logged = len(graph.key_steps)
@@ -387,7 +388,7 @@ def run(
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     graph_res, graph_f0 = None, np.full((n, 3), np.nan)
     if graph is not None and graph.started:
-        graph_res = graph.finish()
+        graph_res = graph.finish(localizer.ekf.map)
         graph_f0 = interpolate_poses(graph_res.key_steps, graph_res.optimised, odom[:n])
     # The map: rebuilt from the smoothed trajectory; each pose source's map is measured.
     poses = {"graph": graph_f0, "ekf": ekf[:n], "odometry": odom_f0, "truth": truth[:n]}

@@ -60,6 +60,21 @@ class GraphConfig(StrictModel):
     motion_sigma_floor_deg: float = Field(0.05, gt=0)
     batch_max_iterations: int = Field(100, ge=1)
     marginals: bool = Field(True, description="marginal covariances of the optimised keyframes")
+    reassociate_gates_m: list[float] = Field(
+        [0.6, 0.3, 0.15],
+        description="after the first batch, pair every long line again with the map walls from "
+        "the smoothed poses and optimise again, once per gate on |r - r_hat| [m] (empty: keep "
+        "the EKF's pairs)",
+    )
+    reassociate_gate_deg: float = Field(5.0, gt=0, description="... and on |alpha - alpha_hat|")
+    reassociate_headings: bool = Field(
+        True,
+        description="... and a line that fits no wall but lies along an F0 axis within that "
+        "angle (from the smoothed pose) constrains the heading (else: only where the EKF did)",
+    )
+    reassociate_margin_m: float = Field(
+        1.0, ge=0, description="... the line overlaps the wall's seen stretch up to this margin"
+    )
     log_every_keyframes: int = Field(25, ge=1, description="send the graph to the .rrd every N")
 
 
@@ -102,6 +117,8 @@ class PoseGraph:
         self.track, self.offset = robot.track_m, robot.axle_offset_m
         self.odometry = odometry
         self.graph = gtsam.NonlinearFactorGraph()  # every factor, for the batch at the end
+        self.base = gtsam.NonlinearFactorGraph()  # all but the re-associated line factors
+        self.lines: list[tuple[int, Line, float | None]] = []  # (keyframe, line, heading axis)
         self.initial = gtsam.Values()
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(cfg.relinearize_threshold)
@@ -132,9 +149,11 @@ class PoseGraph:
             return gtsam.noiseModel.Robust.Create(self._kernel, base)
         return base
 
-    def _add(self, factor) -> None:
+    def _add(self, factor, base: bool = True) -> None:
         self.graph.add(factor)
         self._new_f.add(factor)
+        if base:
+            self.base.add(factor)
 
     # ---------------------------------------------------------------------------------------
     def start(self, k: int, pose_f0: np.ndarray, cov_f0: np.ndarray) -> None:
@@ -166,13 +185,15 @@ class PoseGraph:
         headings: list[tuple[Line, float]],
         added: list[tuple[Line, int]],
         line_map: list[MapLine],
+        candidates: list[Line] = (),
     ) -> bool:
         """One control step: the wheel increments, the EKF pose (the new keyframe's initial
-        value), the lines fused with map walls (index), fused for heading only (axis) and the
-        lines that created new walls. Returns whether a keyframe was made."""
+        value), the lines fused with map walls (index), fused for heading only (axis), the
+        lines that created new walls, and every line long enough for an update (kept for the
+        re-association at the end). Returns whether a keyframe was made."""
         self._rel, F, Q = propagate(self._rel, ds_r, ds_l, self.track, self.offset, self.odometry)
         self._rel_cov = F @ self._rel_cov @ F.T + Q
-        observed = bool(fused or headings or added)
+        observed = bool(fused or headings or added or candidates)
         moved = math.hypot(*self._rel[:2]) >= self.cfg.keyframe_m or abs(
             self._rel[2]
         ) >= math.radians(self.cfg.keyframe_deg)
@@ -193,12 +214,20 @@ class PoseGraph:
             )
         )
         self._rel, self._rel_cov = np.zeros(3), np.zeros((3, 3))
-        for _, j in added:
+        for obs, j in added:  # a new wall and the line that found it: kept in every round
             self._new_landmark(j, line_map[j])
-        for obs, j in [*fused, *added]:
-            self._line_factor(i, obs, j, line_map[j])
+            self._add(self._line_factor(i, obs, j, line_map[j]))
+        for obs, j in fused:
+            self._add(self._line_factor(i, obs, j, line_map[j]), base=False)
         for obs, axis in headings:
-            self._heading_factor(i, obs, axis)
+            self._add(self._heading_factor(i, obs, axis), base=False)
+        self.n_line += len(fused) + len(added)
+        self.n_heading += len(headings)
+        made = {id(obs) for obs, _ in added}
+        axis_of = {id(obs): axis for obs, axis in headings}
+        self.lines.extend(
+            (i, obs, axis_of.get(id(obs))) for obs in candidates if id(obs) not in made
+        )
         self._flush()
         return True
 
@@ -222,9 +251,8 @@ class PoseGraph:
             sig = np.array([math.radians(self.cfg.wall_axis_sigma_deg), 100.0])
             self._add(gtsam.PriorFactorVector(L(j), v, gtsam.noiseModel.Diagonal.Sigmas(sig)))
 
-    def _line_factor(self, i: int, obs: Line, j: int, wall: MapLine) -> None:
+    def _line_factor(self, i: int, obs: Line, j: int, wall: MapLine):
         noise = self._noise(obs.cov, True)
-        self.n_line += 1
         if wall.cov is None:  # a wall with a fixed (alpha, r): unary
             fixed = MapLine(wall.alpha, wall.r, facing=wall.facing)
 
@@ -234,8 +262,7 @@ class PoseGraph:
                     H[0] = Hp
                 return e
 
-            self._add(gtsam.CustomFactor(noise, [X(i)], unary))
-            return
+            return gtsam.CustomFactor(noise, [X(i)], unary)
         self._new_landmark(j, wall)
 
         def binary(this, values, H, obs=obs, facing=wall.facing):
@@ -246,11 +273,10 @@ class PoseGraph:
                 H[0], H[1] = Hp, Hw
             return e
 
-        self._add(gtsam.CustomFactor(noise, [X(i), L(j)], binary))
+        return gtsam.CustomFactor(noise, [X(i), L(j)], binary)
 
-    def _heading_factor(self, i: int, obs: Line, axis: float) -> None:
+    def _heading_factor(self, i: int, obs: Line, axis: float):
         noise = self._noise(obs.cov[:1, :1], True)
-        self.n_heading += 1
 
         def heading(this, values, H, obs=obs, axis=axis):
             th = values.atPose2(this.keys()[0]).theta()
@@ -258,7 +284,7 @@ class PoseGraph:
                 H[0] = np.array([[0.0, 0.0, -1.0]])
             return np.array([wrap_angle(axis - th - obs.alpha)])
 
-        self._add(gtsam.CustomFactor(noise, [X(i)], heading))
+        return gtsam.CustomFactor(noise, [X(i)], heading)
 
     # ---------------------------------------------------------------------------------------
     def online_pose(self) -> np.ndarray:
@@ -269,29 +295,93 @@ class PoseGraph:
         est = self.isam.calculateEstimate()
         return np.array([_pose(est, X(i)) for i in range(len(self.key_steps))])
 
-    def finish(self) -> GraphResult:
-        """Batch Levenberg-Marquardt from the iSAM2 estimate, then the marginals."""
+    def _optimise(self, graph, start, stats: dict):
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(self.cfg.batch_max_iterations)
+        try:
+            opt = gtsam.LevenbergMarquardtOptimizer(graph, start, params)
+            values = opt.optimize()
+            stats["batch_iterations"] = stats.get("batch_iterations", 0) + opt.iterations()
+            return values
+        except RuntimeError as e:  # an indeterminant system: keep the estimate we had
+            stats["batch_error"] = str(e).splitlines()[0]
+            return start
+
+    def reassociate(self, values, line_map: list[MapLine], gate_m: float):
+        """The graph with every stored line paired again, from the poses in ``values``, with
+        the one map wall it fits (gates on alpha, r and the wall's seen stretch; a line two
+        walls could explain is left out); a line that fits none keeps its heading factor if
+        the EKF used it for the heading. Returns (graph, wall factors, heading factors)."""
+        graph = gtsam.NonlinearFactorGraph(self.base)
+        walls = []
+        for j, m in enumerate(line_map):
+            if m.cov is not None:
+                if j not in self.landmarks:
+                    continue  # a wall the graph never saw
+                a, r = values.atVector(L(j))
+                m = MapLine(a, r, m.name, m.t0, m.t1, m.facing, m.cov)
+            walls.append((j, m))
+        gate_a = math.radians(self.cfg.reassociate_gate_deg)
+        margin = self.cfg.reassociate_margin_m
+        n_wall = n_head = 0
+        for i, obs, axis in self.lines:
+            pose = _pose(values, X(i))
+            ends = None
+            fits = []
+            for j, m in walls:
+                if not m.seen_from(pose):
+                    continue
+                z_hat, _ = predict_line(pose, m)
+                if abs(wrap_angle(float(z_hat[0] - obs.alpha))) > gate_a:
+                    continue
+                if abs(z_hat[1] - obs.r) > gate_m:
+                    continue
+                if m.t0 is not None:
+                    if ends is None:
+                        c, s_ = math.cos(pose[2]), math.sin(pose[2])
+                        e = obs.endpoints()
+                        ends = pose[:2] + e @ np.array([[c, s_], [-s_, c]])
+                    t = m.along(ends)
+                    if t.max() < m.t0 - margin or t.min() > m.t1 + margin:
+                        continue
+                fits.append((j, m))
+            if len(fits) == 1:
+                graph.add(self._line_factor(i, obs, *fits[0]))
+                n_wall += 1
+                continue
+            if self.cfg.reassociate_headings:
+                # Any long line along an F0 axis (from the smoothed heading) fixes the heading.
+                axis = round((obs.alpha + pose[2]) / (math.pi / 2)) * (math.pi / 2)
+                if abs(wrap_angle(obs.alpha + pose[2] - axis)) > gate_a:
+                    axis = None
+            if axis is not None:
+                graph.add(self._heading_factor(i, obs, axis))
+                n_head += 1
+        return graph, n_wall, n_head
+
+    def finish(self, line_map: list[MapLine] | None = None) -> GraphResult:
+        """Batch Levenberg-Marquardt from the iSAM2 estimate; then, with ``line_map``, the
+        re-association rounds (``reassociate_gates_m``), each optimised again; then the
+        marginals."""
         n = len(self.key_steps)
         online = self.online_poses()
         start = self.isam.calculateEstimate()
         t0 = time.perf_counter()
-        params = gtsam.LevenbergMarquardtParams()
-        params.setMaxIterations(self.cfg.batch_max_iterations)
         stats: dict = {}
-        try:
-            opt = gtsam.LevenbergMarquardtOptimizer(self.graph, start, params)
-            values = opt.optimize()
-            stats["batch_iterations"] = opt.iterations()
-        except RuntimeError as e:  # an indeterminant system: keep the iSAM2 estimate
-            values = start
-            stats["batch_error"] = str(e).splitlines()[0]
+        graph = self.graph
+        values = self._optimise(graph, start, stats)
+        n_wall, n_head = self.n_line, self.n_heading
+        if line_map is not None and self.lines:
+            for gate in self.cfg.reassociate_gates_m:
+                graph, n_wall, n_head = self.reassociate(values, line_map, gate)
+                values = self._optimise(graph, values, stats)
         stats["batch_s"] = time.perf_counter() - t0
         optimised = np.array([_pose(values, X(i)) for i in range(n)])
         cov = np.full((n, 3, 3), np.nan)
         if self.cfg.marginals:
             t0 = time.perf_counter()
             try:
-                marg = gtsam.Marginals(self.graph, values)
+                marg = gtsam.Marginals(graph, values)
                 for i in range(n):
                     B = _body(optimised[i, 2])
                     cov[i] = B.T @ marg.marginalCovariance(X(i)) @ B  # body -> F0 axes
@@ -301,11 +391,13 @@ class PoseGraph:
         stats.update(
             keyframes=n,
             landmarks=len(self.landmarks),
-            line_factors=self.n_line,
-            heading_factors=self.n_heading,
-            factors=self.graph.size(),
-            error_initial=self.graph.error(self.initial),
-            error_final=self.graph.error(values),
+            ekf_line_factors=self.n_line,
+            ekf_heading_factors=self.n_heading,
+            line_factors=n_wall,
+            heading_factors=n_head,
+            factors=graph.size(),
+            error_initial=graph.error(self.initial),
+            error_final=graph.error(values),
             isam2_update_median_ms=1e3 * float(np.median(self._isam_s)) if self._isam_s else None,
             isam2_update_max_ms=1e3 * float(np.max(self._isam_s)) if self._isam_s else None,
         )
