@@ -26,6 +26,9 @@ class Output:
     omega: float
     done: bool = False
     events: list[tuple[str, str]] = field(default_factory=list)  # (kind, text)
+    # A position measured from the sonars alone: (xy (2,), covariance (2, 2)) in the frame of
+    # the poses (see DoorPass.fix).
+    fix: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class ScanTurn:
@@ -149,6 +152,8 @@ class DoorPass:
         staging_m: float = 1.2,
         exit_m: float = 0.9,
         speed: float = 0.25,
+        sonar_xy: np.ndarray | None = None,
+        cone_half_angle_rad: float = math.radians(15.0),
     ):
         p0, p1 = np.asarray(opening, dtype=float)
         self.center = 0.5 * (p0 + p1)
@@ -162,7 +167,15 @@ class DoorPass:
         self.staging = np.array([*(self.center - staging_m * normal), self.heading])
         self.exit_s = exit_m + 0.5 * depth
         self.speed = speed
+        self.depth = depth
         self.phase = "approach"  # approach -> cross -> done (approach is driven by the navigator)
+        # For the sonar fix: the front side sonars' offset ahead of the base point and to the
+        # sides, and the cone's half-angle.
+        self._front_x = None if sonar_xy is None else float(sonar_xy[LEFT_FRONT, 0])
+        self._side_y = None if sonar_xy is None else float(abs(sonar_xy[LEFT_FRONT, 1]))
+        self._tan_half = math.tan(cone_half_angle_rad)
+        self._side_hist: list[tuple[float, float]] = []
+        self.fixed = False
 
     def lateral_error(self, pose: np.ndarray) -> tuple[float, float]:
         """(signed distance of the base point left of the centre line, distance along it)."""
@@ -184,7 +197,40 @@ class DoorPass:
             lateral = 0.5 * (right - left)
         heading_err = wrap_angle(float(pose[2] - self.heading))
         omega = float(np.clip(-2.5 * lateral - 2.0 * heading_err, -0.8, 0.8))
-        return Output(self.speed, omega)
+        return Output(self.speed, omega, fix=self.fix(ranges))
+
+    def fix(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where the robot is, from the sonars alone, once per crossing: the first time both
+        front side sonars have read steady ranges whose sum is the opening's width (they see
+        the posts' inner faces; an open door leaf, a few centimetres inside the opening, makes
+        the sum too short and waits for the posts). Half their difference is the offset from
+        the centre line, to the range noise and the heading misalignment (1.5 cm); along the
+        centre line the sensors are somewhere on the posts' depth, seen from up to ``d tan h``
+        before it (``d`` the distance to a post, ``h`` the cone's half-angle): the middle of
+        that span, with its uniform spread. No pose is used. Returns (base point xy,
+        covariance) in the frame of ``opening``, or None.
+        """
+        if self._front_x is None or self.fixed:
+            return None
+        self._side_hist.append((float(ranges[LEFT_FRONT]), float(ranges[RIGHT_FRONT])))
+        if len(self._side_hist) < 3:
+            return None
+        h = np.array(self._side_hist[-3:])
+        if not np.all(h < 0.5) or np.ptp(h, axis=0).max() > 0.01:
+            return None
+        left, right = h[-1]
+        if abs(left + right + 2.0 * self._side_y - self.width) > 0.03:
+            return None
+        self.fixed = True
+        lateral = 0.5 * (right - left)  # left of the centre line
+        reach = 0.5 * (left + right) * self._tan_half
+        along = -0.5 * reach - self._front_x
+        sigma_along = (self.depth + reach) / math.sqrt(12.0)
+        left_dir = np.array([-self.normal[1], self.normal[0]])
+        xy = self.center + along * self.normal + lateral * left_dir
+        R = np.column_stack([self.normal, left_dir])
+        cov = R @ np.diag([sigma_along**2, 0.015**2]) @ R.T
+        return xy, cov
 
 
 class ApproachWall:

@@ -93,6 +93,7 @@ class NavCommand:
     goal_distance: float
     mode: str
     events: list[Event] = field(default_factory=list)
+    position_fix: tuple[np.ndarray, np.ndarray] | None = None  # (xy, cov) from the sonars
 
 
 @dataclass
@@ -139,8 +140,10 @@ class Navigator:
         cfg: NavigationConfig,
         extent: tuple[float, float, float, float],
         dt: float,
+        cone_half_angle_rad: float = math.radians(15.0),
     ):
         self.robot = robot
+        self.cone_half_angle = cone_half_angle_rad
         self.cfg = cfg
         self.dt = dt
         self.tasks = tasks
@@ -213,6 +216,8 @@ class Navigator:
                 pose,
                 self.cfg.door_staging_m,
                 speed=self.cfg.door_speed_m_s,
+                sonar_xy=self.robot.sonar_xy,
+                cone_half_angle_rad=self.cone_half_angle,
             )
             self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)
         elif task.kind in ("scan", "turn"):
@@ -294,7 +299,9 @@ class Navigator:
                 out.status, out.t_end = "reached", t
                 events.append(Event(t, "door_passed", f"doorway '{task.name}' crossed"))
                 return None
-            return self._command(o.v, o.omega, math.nan, "door")
+            cmd = self._command(o.v, o.omega, math.nan, "door")
+            cmd.position_fix = o.fix
+            return cmd
         o = self._behaviour.update(pose, ranges, t)
         for kind, text in o.events:
             events.append(Event(t, kind, text))

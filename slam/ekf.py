@@ -244,6 +244,21 @@ class LineEKF:
             done.append((i, v * v / S, axis))
         return done
 
+    def update_position(self, xy: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
+        """Fuse a measured position (x, y) of the reference point with covariance ``cov``
+        (2 x 2); returns its NIS, or None if it failed the 2-dof gate ``gate``."""
+        H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        v = np.asarray(xy, dtype=float) - self.pose[:2]
+        S = H @ self.kf.P @ H.T + cov
+        d2 = float(v @ np.linalg.solve(S, v))
+        if d2 > gate:
+            return None
+        self.kf.update(
+            np.asarray(xy, dtype=float).reshape(2, 1), lambda x: H, lambda x: H @ x, R=cov
+        )
+        self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
+        return d2
+
 
 def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:
     c, s = math.cos(pose[2]), math.sin(pose[2])

@@ -87,6 +87,12 @@ class LocalizerConfig(StrictModel):
         "(an orthogonal building)",
     )
     axis_heading_gate: float = Field(6.63, gt=0, description="chi-square gate, 1 dof (99 %)")
+    door_fix: bool = Field(
+        True,
+        description="fuse the position the door passage measures with the side sonars (the "
+        "mission's doorways are known in F0)",
+    )
+    door_fix_gate: float = Field(13.82, gt=0, description="chi-square gate, 2 dof (99.9 %)")
 
 
 @dataclass
@@ -216,6 +222,17 @@ class Localizer:
             out.headings = [(rest[i], axis) for i, _, axis in self.ekf.update_heading(rest)]
         if self.known_map is None:
             self._grow_map(rest, out)
+
+    def position_fix(
+        self, xy: np.ndarray, cov: np.ndarray
+    ) -> tuple[tuple[np.ndarray, np.ndarray] | None, str]:
+        """Fuse a measured position of the base point in F0 (a door passage). Returns the fix
+        if it passed the gate (else None) and a line for the event log."""
+        nis = self.ekf.update_position(xy, cov, self.cfg.door_fix_gate)
+        where = f"({xy[0]:.3f}, {xy[1]:.3f})"
+        if nis is None:
+            return None, f"door fix at {where} rejected by the gate"
+        return (xy, cov), f"door fix at {where} fused (NIS {nis:.1f})"
 
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:
         """The fit's covariance times ``reuse``, plus the odometry drift its points share (an

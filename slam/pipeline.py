@@ -274,8 +274,9 @@ def run(
         else None
     )
     localizer = Localizer(cfg.robot, cfg.localisation, start_f0, known_map)
+    cone = math.radians(cfg.sim.sonar.cone_half_angle_deg)
     navigator = Navigator(
-        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, scene.f0_extent(), sim.dt
+        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, scene.f0_extent(), sim.dt, cone
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
@@ -328,6 +329,20 @@ def run(
         t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, frame.sonar_ranges
         nis.extend(est.nis)
         if est.f0_known:
+            if est.scan_base is not None:  # lines were extracted: the map may have changed
+                walls = _known_walls(localizer.ekf.map)
+                if len(walls) != n_walls or est.nis:  # new walls, or known ones seen further
+                    n_walls = len(walls)
+                    navigator.set_known_walls(walls)
+            odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
+            pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
+            command = navigator.update(pose, frame.sonar_ranges, frame.t)
+            done = navigator.done
+            fix = None
+            if command.position_fix is not None and cfg.localisation.door_fix:
+                fix, text = localizer.position_fix(*command.position_fix)
+                logger.event(f"t={frame.t:.2f} s: {text}")
+                est.pose_f0, est.cov_f0 = localizer.ekf.pose, localizer.ekf.cov
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
             grid.update(est.pose_f0, frame.sonar_ranges)
             if k % cfg.grid.log_every_steps == 0:
@@ -347,19 +362,11 @@ def run(
                         est.added,
                         localizer.ekf.map,
                         est.candidates,
+                        fix,
                     )
                     if len(graph.key_steps) >= n_keys_logged + cfg.graph.log_every_keyframes:
                         n_keys_logged = len(graph.key_steps)
                         logger.graph(graph.online_poses())
-            if est.scan_base is not None:  # lines were extracted: the map may have changed
-                walls = _known_walls(localizer.ekf.map)
-                if len(walls) != n_walls or est.nis:  # new walls, or known ones seen further
-                    n_walls = len(walls)
-                    navigator.set_known_walls(walls)
-            odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
-            pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
-            command = navigator.update(pose, frame.sonar_ranges, frame.t)
-            done = navigator.done
         else:
             command = bootstrap.update(est.odom_pose, frame.sonar_ranges, frame.t)
             done = False

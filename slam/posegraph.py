@@ -186,14 +186,16 @@ class PoseGraph:
         added: list[tuple[Line, int]],
         line_map: list[MapLine],
         candidates: list[Line] = (),
+        fix: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> bool:
         """One control step: the wheel increments, the EKF pose (the new keyframe's initial
         value), the lines fused with map walls (index), fused for heading only (axis), the
         lines that created new walls, and every line long enough for an update (kept for the
-        re-association at the end). Returns whether a keyframe was made."""
+        re-association at the end), and a measured position (xy, covariance in F0) such as
+        a door passage gives. Returns whether a keyframe was made."""
         self._rel, F, Q = propagate(self._rel, ds_r, ds_l, self.track, self.offset, self.odometry)
         self._rel_cov = F @ self._rel_cov @ F.T + Q
-        observed = bool(fused or headings or added or candidates)
+        observed = bool(fused or headings or added or candidates or fix is not None)
         moved = math.hypot(*self._rel[:2]) >= self.cfg.keyframe_m or abs(
             self._rel[2]
         ) >= math.radians(self.cfg.keyframe_deg)
@@ -223,6 +225,11 @@ class PoseGraph:
             self._add(self._heading_factor(i, obs, axis), base=False)
         self.n_line += len(fused) + len(added)
         self.n_heading += len(headings)
+        if fix is not None:  # a translation prior (F0 axes; gtsam's error is in the world)
+            xy, cov = fix
+            self._add(
+                gtsam.PoseTranslationPrior2D(X(i), gtsam.Point2(*xy), self._noise(cov, False))
+            )
         made = {id(obs) for obs, _ in added}
         axis_of = {id(obs): axis for obs, axis in headings}
         self.lines.extend(
