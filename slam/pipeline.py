@@ -397,21 +397,8 @@ def run(
     if graph is not None and graph.started:
         graph_res = graph.finish(localizer.ekf.map)
         graph_f0 = interpolate_poses(graph_res.key_steps, graph_res.optimised, odom[:n])
-    # The map: rebuilt from the smoothed trajectory; each pose source's map is measured.
     poses = {"graph": graph_f0, "ekf": ekf[:n], "odometry": odom_f0, "truth": truth[:n]}
-    ref = reference(scene, grid) if cfg.grid.evaluate else None
-    quality, final_grid, final_from = {}, grid, "ekf"
-    for name, p in poses.items():
-        if not np.isfinite(p).any():
-            continue
-        g = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
-        g.integrate(p, ranges[:n])
-        if ref is not None:
-            quality[name] = map_quality(g, ref).as_dict()
-        if name == "graph":
-            final_grid, final_from = g, "graph"
-        if ref is None:
-            break  # only the final map is needed
+    final_grid, final_from, quality = _final_maps(cfg, scene, poses, ranges[:n], grid)
     if graph_res is not None:
         logger.graph(graph_res.optimised, final=True)
         logger.trajectory("graph", graph_f0)
@@ -445,6 +432,25 @@ def run(
     )
 
 
+def _final_maps(
+    cfg: RunConfig, scene: CompiledScene, poses: dict, ranges: np.ndarray, online: OccupancyGrid
+) -> tuple[OccupancyGrid, str, dict]:
+    """The map to write — rebuilt from the pose graph's trajectory when there is one, else the
+    grid built online with the EKF — and, with ``grid.evaluate``, the quality of the map each
+    pose source (graph, EKF, odometry, truth) gives against the scene."""
+    ref = reference(scene, online) if cfg.grid.evaluate else None
+    final, final_from, quality = online, "ekf", {}
+    for name, p in poses.items():
+        if not np.isfinite(p).any() or (ref is None and name != "graph"):
+            continue
+        g = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar).integrate(p, ranges)
+        if ref is not None:
+            quality[name] = map_quality(g, ref).as_dict()
+        if name == "graph":
+            final, final_from = g, "graph"
+    return final, final_from, quality
+
+
 def _known_walls(line_map) -> np.ndarray:
     """The seen stretches of the map's walls as segments (K, 2, 2) in F0."""
     segs = [s for s in (m.segment() for m in line_map) if s is not None]
@@ -452,8 +458,8 @@ def _known_walls(line_map) -> np.ndarray:
 
 
 def write_outputs(result: RunResult, cfg: RunConfig, out_dir: Path) -> None:
-    """config.yaml, truth/odometry/ekf TUM files (F0) and metrics.json (run.rrd is
-    streamed)."""
+    """config.yaml, the truth/odometry/ekf/graph TUM files (F0), the map files and
+    metrics.json (run.rrd is streamed)."""
     atomic_write_text(out_dir / "config.yaml", dump_config(cfg))
     write_tum(out_dir / "truth.tum", result.t, result.truth_f0)
     for name, poses in (

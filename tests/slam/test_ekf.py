@@ -170,3 +170,17 @@ def test_an_observation_two_walls_could_explain_is_left_out(robot):
     sure = LineEKF(truth, np.diag([0.02**2, 0.02**2, 0.01**2]), robot, OdometryConfig())
     sure.map = [near, far]
     assert [m.map_index for m in sure.associate([_obs(truth, near)])] == [0]
+
+
+def test_a_position_fix_moves_the_estimate_and_a_far_one_is_gated_out(robot):
+    truth = np.array([10.5, 0.3, -math.pi / 2])  # in a doorway
+    P = np.diag([0.15**2, 0.15**2, math.radians(3) ** 2])
+    ekf = LineEKF(truth + np.array([0.3, -0.2, 0.0]), P, robot, OdometryConfig())
+    R = np.diag([0.015**2, 0.07**2])
+    nis = ekf.update_position(truth[:2], R, gate=13.82)
+    assert nis == pytest.approx(0.3**2 / (0.15**2 + 0.015**2) + 0.2**2 / (0.15**2 + 0.07**2))
+    assert abs(ekf.pose[0] - truth[0]) < 0.02 and abs(ekf.pose[1] - truth[1]) < 0.07
+    assert ekf.cov[0, 0] < 0.015**2 * 1.01
+    before = ekf.pose
+    assert ekf.update_position(truth[:2] + np.array([0.5, 0.0]), R, gate=13.82) is None
+    np.testing.assert_array_equal(ekf.pose, before)
