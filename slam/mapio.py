@@ -18,7 +18,6 @@ origin). Values: 100 occupied, 0 free, -1 unknown (0..100 in between in scale mo
 
 from __future__ import annotations
 
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ import numpy as np
 import yaml
 
 from sim.scene import SceneError
-from slam.files import atomic_write_bytes, atomic_write_text
+from slam.files import atomic_write_bytes, atomic_write_npy, atomic_write_text
 
 _KEYS = ("image", "mode", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 
@@ -99,9 +98,7 @@ def save_map(
         out / "map_scale.yaml",
         _yaml_text("map_scale.png", "scale", resolution, origin, occupied_thresh, free_thresh),
     )
-    npy = io.BytesIO()
-    np.save(npy, lo, allow_pickle=False)
-    atomic_write_bytes(out / "logodds.npy", npy.getvalue())
+    atomic_write_npy(out / "logodds.npy", lo)
 
 
 def _number(meta: dict, key: str, path: Path) -> float:

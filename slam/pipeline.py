@@ -31,7 +31,7 @@ from sim.scene import load_scene, resolve_scene_path
 from sim.simulator import Simulator
 from slam import metrics as mx
 from slam.config import ConfigError, RunConfig, dump_config
-from slam.files import atomic_write_text
+from slam.files import atomic_write_npy, atomic_write_text
 from slam.grid import OccupancyGrid, interpolate_poses, make_grid
 from slam.localizer import Localizer, scene_line_map
 from slam.logger import NullLogger
@@ -458,8 +458,8 @@ def _known_walls(line_map) -> np.ndarray:
 
 
 def write_outputs(result: RunResult, cfg: RunConfig, out_dir: Path) -> None:
-    """config.yaml, the truth/odometry/ekf/graph TUM files (F0), the map files and
-    metrics.json (run.rrd is streamed)."""
+    """config.yaml, the truth/odometry/ekf/graph TUM files (F0) and the EKF's covariances,
+    the map files and metrics.json (run.rrd is streamed)."""
     atomic_write_text(out_dir / "config.yaml", dump_config(cfg))
     write_tum(out_dir / "truth.tum", result.t, result.truth_f0)
     for name, poses in (
@@ -470,6 +470,8 @@ def write_outputs(result: RunResult, cfg: RunConfig, out_dir: Path) -> None:
         ok = np.all(np.isfinite(poses), axis=1)
         if ok.any():
             write_tum(out_dir / f"{name}.tum", result.t[ok], poses[ok])
+            if name == "ekf":  # its covariance, one 3 x 3 per line of ekf.tum
+                atomic_write_npy(out_dir / "ekf_cov.npy", result.ekf_cov[ok])
     if result.grid is not None and result.grid.observed().any():
         g = result.grid
         save_map(

@@ -34,6 +34,7 @@ def test_run_folder_contents(small_run):
     assert sorted(p.name for p in small_run.iterdir()) == [
         "config.yaml",
         "ekf.tum",
+        "ekf_cov.npy",
         "graph.tum",
         "logodds.npy",
         "map.pgm",

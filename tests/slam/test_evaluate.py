@@ -1,0 +1,120 @@
+"""``python -m slam.evaluate``: a small sweep end to end, evaluating folders, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from slam.evaluate import sweep_seeds
+
+
+def _evaluate(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "slam.evaluate", *map(str, args)], capture_output=True, text=True
+    )
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "sweep"
+    proc = _evaluate("--seeds", 2, "--workers", 2, "--scene", "small_room", "--out", out, "-q")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_a_sweep_writes_runs_tables_report_and_figures(sweep):
+    runs = sorted(p.name for p in (sweep / "runs").iterdir())
+    assert runs == ["seed_000", "seed_001"]
+    seeds = [yaml.safe_load((sweep / "runs" / r / "config.yaml").read_text())["seed"] for r in runs]
+    assert seeds == sweep_seeds(2, 0)  # spawned from the root seed, recorded per run
+    rows = list(csv.DictReader((sweep / "results.csv").open()))
+    assert sorted((r["run"], r["estimate"]) for r in rows) == [
+        (run, est) for run in runs for est in ("ekf", "graph", "odometry")
+    ]
+    for r in rows:  # the table agrees with each run's own metrics
+        m = json.loads((sweep / "runs" / r["run"] / "metrics.json").read_text())
+        key = {"ekf": "ekf_ate_rmse_m", "odometry": "odometry_ate_rmse_m"}.get(r["estimate"])
+        own = m["mapping"]["graph_ate_rmse_m"] if key is None else m["localisation"][key]
+        assert float(r["ate_rmse_m"]) == pytest.approx(own, abs=1e-4)
+    report = (sweep / "report.md").read_text()
+    assert "## Trajectory error" in report and "two-sided 95 % band" in report
+    for png in ("trajectories.png", "errors.png", "ate.png"):
+        assert (sweep / png).read_bytes().startswith(b"\x89PNG"), png
+    assert json.loads((sweep / "results.json").read_text())[0]["alignment"] == "none"
+
+
+def test_evaluating_the_folders_again_gives_the_same_table(sweep, tmp_path):
+    runs = sorted((sweep / "runs").iterdir())
+    proc = _evaluate(*runs, "--out", tmp_path / "again", "-q", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    a = (sweep / "results.csv").read_text()
+    assert (tmp_path / "again" / "results.csv").read_text() == a
+    # With SE(2) alignment the ATE can only go down.
+    proc = _evaluate(*runs, "--out", tmp_path / "se2", "--align", "se2", "-q", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    none = {
+        (r["run"], r["estimate"]): float(r["ate_rmse_m"]) for r in csv.DictReader(a.splitlines())
+    }
+    for r in csv.DictReader((tmp_path / "se2" / "results.csv").open()):
+        assert float(r["ate_rmse_m"]) <= none[(r["run"], r["estimate"])] + 1e-9
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        (None, None, "not a run folder"),
+        ("metrics.json", '{"complete": tr', "metrics.json: not valid JSON"),
+        ("truth.tum", "0.0 1 2 0 0 0 0\n", "truth.tum: line 1"),
+        ("config.yaml", "seed: -1\n", "seed"),
+    ],
+)
+def test_bad_run_folders_give_one_line_and_exit_2(sweep, tmp_path, name, text, message):
+    folder = tmp_path / "run"
+    if name is not None:
+        shutil.copytree(sweep / "runs" / "seed_000", folder)
+        (folder / name).write_text(text)
+    out = tmp_path / "out"
+    proc = _evaluate(folder, "--out", out)
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_an_existing_out_is_kept(sweep):
+    before = (sweep / "report.md").read_bytes()
+    proc = _evaluate(*sorted((sweep / "runs").iterdir()), "--out", sweep)
+    assert proc.returncode == 2 and "--force" in proc.stderr
+    assert (sweep / "report.md").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([], "give run folders"),
+        (["--seeds", "0"], "--seeds"),
+        (["--seeds", "2", "--rpe-m", "nan"], "--rpe-m"),
+        (["--seeds", "2", "--workers", "0"], "--workers"),
+        (["--seeds", "2", "--scene", "nowhere"], "nowhere"),
+        (["--align", "sim3", "x"], "--align"),
+    ],
+)
+def test_bad_arguments(args, message, tmp_path):
+    proc = _evaluate(*args, "--out", tmp_path / "o")
+    assert proc.returncode == 2 and message in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_seeds_are_distinct_and_reproducible():
+    a = sweep_seeds(50, 7)
+    assert a == sweep_seeds(50, 7) and len(set(a)) == 50
+    assert sweep_seeds(3, 8) != a[:3]
+    assert all(isinstance(s, int) and 0 <= s < 2**32 for s in a)
+    assert np.all(np.array(a) >= 0)
