@@ -34,6 +34,7 @@ import numpy as np
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 from slam.files import atomic_write_bytes, atomic_write_text
+from slam.sweep import Job, load_sweep, seed_jobs
 
 EXIT_BAD_INPUT = 2
 ESTIMATES = ("odometry", "ekf", "graph")
@@ -54,11 +55,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("runs", nargs="*", type=Path, help="run folders written by slam.run")
     p.add_argument("--seeds", type=int, metavar="N", help="run N seeds first (a sweep)")
+    p.add_argument(
+        "--sweep",
+        type=Path,
+        metavar="FILE",
+        help="run the sweep a YAML file describes first (seeds x configuration grid; see "
+        "slam/sweep.py)",
+    )
     p.add_argument("--root-seed", type=int, default=0, help="root of the sweep's seeds")
     p.add_argument("--config", type=Path, help="run configuration YAML for the sweep")
     p.add_argument("--scene", help="scene of the sweep (default: the config's)")
     p.add_argument("--duration", type=float, metavar="SECONDS", help="longest simulated time")
     p.add_argument("--workers", type=int, default=2, help="local processes for the sweep")
+    dask = p.add_mutually_exclusive_group()
+    dask.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run the sweep on this Dask scheduler instead"
+    )
+    dask.add_argument(
+        "--dask-local",
+        type=int,
+        metavar="N",
+        help="start a Dask LocalCluster of N worker processes on 127.0.0.1 for the sweep",
+    )
     p.add_argument("--rrd", action="store_true", help="write each sweep run's run.rrd")
     p.add_argument("--align", choices=["none", "se2", "origin"], default="none")
     p.add_argument("--rpe-m", type=float, default=1.0, metavar="M", help="RPE distance [m]")
@@ -154,8 +172,10 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
     m = run["metrics"]
     loc = m.get("localisation") or {}
     mapping = m.get("mapping") or {}
+    combo = run.get("combination") or {}
     common = {
         "run": run["folder"].name,
+        "combination": "; ".join(f"{k}={_label(v)}" for k, v in combo.items()),
         "scene": m.get("scene"),
         "seed": m.get("seed"),
         "complete": m.get("complete"),
@@ -186,6 +206,12 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
             row[f"map_{k}"] = q.get(k)
         rows.append(row)
     return rows
+
+
+def _label(v) -> str:
+    if isinstance(v, dict):
+        return ",".join(f"{k}={_label(x)}" for k, x in v.items())
+    return str(v)
 
 
 def _num(v) -> float:
@@ -287,6 +313,28 @@ def report_markdown(rows: list[dict], runs: list[dict], args, figures: list[str]
             f"{int(np.sum((f0 <= 0.03) & (ax <= 1.0)))} of {int(np.isfinite(f0).sum())}.",
             "",
         ]
+    combos = list(dict.fromkeys(r["combination"] for r in rows if r.get("combination")))
+    if combos:
+        out += [
+            "## Per combination",
+            "",
+            "| combination | estimate | runs | ATE RMSE [m] | goals | collisions |",
+            "|---|---|---|---|---|---|",
+        ]
+        for c in combos:
+            for name in ESTIMATES:
+                sel = [r for r in rows if r["combination"] == c and r["estimate"] == name]
+                if not sel:
+                    continue
+                v = np.array([_num(r["ate_rmse_m"]) for r in sel])
+                g = sum(_num(r["goals_reached"]) for r in sel)
+                gt = sum(_num(r["goals_total"]) for r in sel)
+                col = sum(_num(r["collisions"]) for r in sel)
+                out.append(
+                    f"| {c} | {LABELS[name]} | {len(sel)} | {np.nanmedian(v):.3f} "
+                    f"({np.nanmin(v):.3f}–{np.nanmax(v):.3f}) | {g:.0f}/{gt:.0f} | {col:.0f} |"
+                )
+        out.append("")
     if figures:
         out += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     out += [
@@ -434,11 +482,6 @@ def figures(runs: list[dict], rows: list[dict], out: Path) -> list[str]:
 # ---------------------------------------------------------------------------------------------
 # Sweeps
 # ---------------------------------------------------------------------------------------------
-def sweep_seeds(n: int, root: int) -> list[int]:
-    """``n`` run seeds spawned from ``root`` (each a 32-bit integer the run config records)."""
-    return [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(root).spawn(n)]
-
-
 def _run_one(cfg_json: str, out_dir: str, rrd: bool) -> str:
     """One sweep run in a worker process; returns its folder."""
     from slam import pipeline
@@ -459,23 +502,65 @@ def _sweep_config(args):
     return base.model_copy(update={"log": base.log.model_copy(update={"rrd": args.rrd})})
 
 
-def run_sweep(args, out: Path) -> list[Path]:
+def sweep_jobs(args) -> list[Job]:
+    """The runs ``--seeds`` or ``--sweep`` ask for (validated, nothing run yet)."""
+    if args.sweep is not None:
+        jobs = load_sweep(args.sweep, {"scene": args.scene, "duration_s": args.duration})
+    else:
+        jobs = seed_jobs(_sweep_config(args), args.seeds, args.root_seed)
+    log = {"rrd": args.rrd}
+    return [
+        Job(
+            j.cfg.model_copy(update={"log": j.cfg.log.model_copy(update=log)}),
+            j.combination,
+            j.name,
+        )
+        for j in jobs
+    ]
+
+
+def run_sweep(args, jobs: list[Job], out: Path) -> list[Path]:
     from tqdm import tqdm
 
-    base = _sweep_config(args)
-    seeds = sweep_seeds(args.seeds, args.root_seed)
-    jobs = [
-        (base.model_copy(update={"seed": s}).model_dump_json(), str(out / "runs" / f"seed_{i:03d}"))
-        for i, s in enumerate(seeds)
-    ]
+    tasks = [(j.cfg.model_dump_json(), str(out / "runs" / j.name)) for j in jobs]
+    bar = {"total": len(tasks), "unit": "run", "disable": args.quiet or None}
     done = []
+    if args.scheduler is not None or args.dask_local is not None:
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
+
+        cluster = make_local_cluster(args.dask_local) if args.dask_local is not None else None
+        try:
+            with Client(args.scheduler if cluster is None else cluster, timeout="20s") as client:
+                futures = [
+                    client.submit(_run_one, cfg, folder, args.rrd, pure=False)
+                    for cfg, folder in tasks
+                ]
+                for f in tqdm(dask_completed(futures), **bar):
+                    done.append(Path(f.result()))
+        finally:
+            if cluster is not None:
+                cluster.close()
+        return sorted(done)
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = [pool.submit(_run_one, cfg, folder, args.rrd) for cfg, folder in jobs]
-        for f in tqdm(
-            as_completed(futures), total=len(futures), unit="run", disable=args.quiet or None
-        ):
+        futures = [pool.submit(_run_one, cfg, folder, args.rrd) for cfg, folder in tasks]
+        for f in tqdm(as_completed(futures), **bar):
             done.append(Path(f.result()))
     return sorted(done)
+
+
+def make_local_cluster(n_workers: int):
+    """A Dask LocalCluster of ``n_workers`` single-threaded processes, scheduler and workers
+    on the loopback interface only, no dashboard."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -493,10 +578,13 @@ def _fail(message: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.seeds is None and not args.runs:
-        return _fail("give run folders, or --seeds N to run a sweep")
-    if args.seeds is not None and args.runs:
-        return _fail("give either run folders or --seeds, not both")
+    sweeping = args.seeds is not None or args.sweep is not None
+    if not sweeping and not args.runs:
+        return _fail("give run folders, or --seeds N or --sweep FILE to run a sweep")
+    if sweeping and args.runs:
+        return _fail("give either run folders or a sweep (--seeds, --sweep), not both")
+    if args.seeds is not None and args.sweep is not None:
+        return _fail("--seeds and --sweep: give one (a sweep file sets its own seeds)")
     if args.seeds is not None and args.seeds < 1:
         return _fail(f"--seeds: expected a positive number, got {args.seeds}")
     for name, v in (("--rpe-m", args.rpe_m), ("--rpe-s", args.rpe_s)):
@@ -504,19 +592,34 @@ def main(argv: list[str] | None = None) -> int:
             return _fail(f"{name}: expected a positive number, got {v}")
     if args.workers < 1:
         return _fail(f"--workers: expected a positive number, got {args.workers}")
+    if args.dask_local is not None and args.dask_local < 1:
+        return _fail(f"--dask-local: expected a positive number, got {args.dask_local}")
+    if (args.scheduler or args.dask_local) and not sweeping:
+        return _fail("--scheduler and --dask-local run sweeps: give --seeds or --sweep")
     out = _out_dir(args)
     try:
         runs = [load_run(p) for p in args.runs]  # check every folder before writing anything
         if out.exists() and not args.force:
             raise SceneError(f"--out {out}: folder exists; pass --force to write into it")
-        if args.seeds is not None:
+        jobs = []
+        if sweeping:
             from slam import pipeline
 
-            # Refuse a bad config, scene or mission before writing anything.
-            pipeline.prepare(_sweep_config(args))
+            # Refuse a bad config, sweep file, scene or mission before writing anything.
+            jobs = sweep_jobs(args)
+            for cfg in {j.cfg.model_dump_json(exclude={"seed"}): j.cfg for j in jobs}.values():
+                pipeline.prepare(cfg)
         out.mkdir(parents=True, exist_ok=True)
-        if args.seeds is not None:
-            runs = [load_run(p) for p in run_sweep(args, out)]
+        if jobs:
+            atomic_write_text(
+                out / "sweep.json",
+                json.dumps({j.name: {"seed": j.cfg.seed, **j.combination} for j in jobs}, indent=2)
+                + "\n",
+            )
+            runs = [load_run(p) for p in run_sweep(args, jobs, out)]
+            labels = {j.name: j.combination for j in jobs}
+            for r in runs:
+                r["combination"] = labels.get(r["folder"].name, {})
     except (SceneError, ConfigError) as e:
         return _fail(str(e))
     except OSError as e:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from slam.evaluate import sweep_seeds
+from slam.sweep import sweep_seeds
 
 
 def _evaluate(*args):
@@ -118,3 +118,59 @@ def test_sweep_seeds_are_distinct_and_reproducible():
     assert sweep_seeds(3, 8) != a[:3]
     assert all(isinstance(s, int) and 0 <= s < 2**32 for s in a)
     assert np.all(np.array(a) >= 0)
+
+
+def test_the_dask_path_gives_the_same_table(sweep, tmp_path):
+    out = tmp_path / "dask"
+    proc = _evaluate("--seeds", 2, "--dask-local", 2, "--scene", "small_room", "--out", out, "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "results.csv").read_text() == (sweep / "results.csv").read_text()
+
+
+def test_the_local_cluster_listens_on_loopback_only():
+    import psutil
+
+    from slam.evaluate import make_local_cluster
+
+    cluster = make_local_cluster(1)
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        workers = cluster.scheduler_info["workers"]
+        assert workers and all(w.startswith("tcp://127.0.0.1:") for w in workers)
+        me = psutil.Process()
+        listening = [
+            c.laddr.ip
+            for p in (me, *me.children(recursive=True))
+            for c in p.net_connections(kind="inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
+        assert listening and set(listening) <= {"127.0.0.1", "::1"}
+    finally:
+        cluster.close()
+
+
+def test_a_sweep_file_runs_every_combination(tmp_path):
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(
+        "seeds: 1\nset: {scene: small_room}\ngrid:\n  navigation.avoider: [dwa, braitenberg]\n"
+    )
+    out = tmp_path / "out"
+    proc = _evaluate("--sweep", sweep_file, "--out", out, "-q", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    plan = json.loads((out / "sweep.json").read_text())
+    assert {k: v["navigation.avoider"] for k, v in plan.items()} == {
+        "c00_seed_000": "dwa",
+        "c01_seed_000": "braitenberg",
+    }
+    for name, entry in plan.items():
+        cfg = yaml.safe_load((out / "runs" / name / "config.yaml").read_text())
+        assert cfg["navigation"]["avoider"] == entry["navigation.avoider"]
+        assert cfg["seed"] == entry["seed"]
+    report = (out / "report.md").read_text()
+    assert "| navigation.avoider=dwa | EKF | 1 |" in report
+    assert "| navigation.avoider=braitenberg | EKF | 1 |" in report
+    # A bad sweep file: one line, nothing written.
+    sweep_file.write_text("grid:\n  navigation.avoider: [wings]\n")
+    proc = _evaluate("--sweep", sweep_file, "--out", tmp_path / "bad")
+    assert proc.returncode == 2 and "navigation.avoider=wings" in proc.stderr
+    assert not (tmp_path / "bad").exists()
