@@ -107,6 +107,11 @@ class PostureConfig(StrictModel):
         "a farther goal behind the robot is faced first by turning in place",
     )
     k_turn: float = Field(3.0, gt=0, description="gain of the final turn in place [1/s]")
+    turn_in_place: bool = Field(
+        True,
+        description="turn in place to face a far goal behind and for the last of the heading; "
+        "false: the law alone, as in the book (the gains study)",
+    )
 
 
 @dataclass(frozen=True)
@@ -178,7 +183,7 @@ class PostureController:
             behind = abs(alpha) > math.pi / 2
             near = self.cfg.reverse_max_m is None or rho <= self.cfg.reverse_max_m
             self._direction = -1 if (behind and self.cfg.allow_reverse and near) else 1
-            self._facing = self._direction > 0 and behind
+            self._facing = self._direction > 0 and behind and self.cfg.turn_in_place
         if self._direction < 0:
             alpha = wrap_angle(alpha + math.pi)
         # theta in the goal frame is -heading_err, so beta = wrap(-theta - alpha).
@@ -194,7 +199,7 @@ class PostureController:
         if self._facing:
             # A far goal behind the robot: face it in place first (the law needs alpha in I1).
             v, omega = 0.0, self.cfg.k_turn * alpha
-        elif rho < 0.5 * self._tol_rho:
+        elif rho < 0.5 * self._tol_rho and self.cfg.turn_in_place:
             # Only heading is left: turn in place about the axle.
             v, omega = 0.0, self.cfg.k_turn * heading_err
         else:
