@@ -25,13 +25,14 @@ run: $(RUN_STAMP)
 
 test: $(TEST_STAMP)
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m pytest -q --nbmake notebooks/*.ipynb
 
 bench: $(RUN_STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 lint: $(TEST_STAMP)
-	$(PY) -m ruff check sim navigation slam tests benchmarks
-	$(PY) -m ruff format --check sim navigation slam tests benchmarks
+	$(PY) -m ruff check sim navigation slam tests benchmarks notebooks
+	$(PY) -m ruff format --check sim navigation slam tests benchmarks notebooks
 
 clean-venv:
 	rm -rf $(VENV)
