@@ -259,6 +259,16 @@ class LineEKF:
         self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
         return d2
 
+    def relocalise_position(self, xy: np.ndarray, cov: np.ndarray) -> None:
+        """Take the position from a trusted measurement (x, y) with covariance ``cov``: the
+        estimate jumps there, the position covariance becomes the measurement's and its
+        correlation with the heading is dropped; the heading and its variance are kept."""
+        self.kf.x[:2, 0] = np.asarray(xy, dtype=float)
+        P = np.zeros((3, 3))
+        P[:2, :2] = cov
+        P[2, 2] = self.kf.P[2, 2]
+        self.kf.P = P
+
 
 def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:
     c, s = math.cos(pose[2]), math.sin(pose[2])

@@ -35,6 +35,7 @@ from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 from slam.files import atomic_write_bytes, atomic_write_text
 from slam.sweep import Job, load_sweep, seed_jobs
+from slam.sweep import label as grid_label
 
 EXIT_BAD_INPUT = 2
 ESTIMATES = ("odometry", "ekf", "graph")
@@ -131,6 +132,7 @@ def load_run(folder: Path) -> dict:
         "truth": truth,
         "metrics": _read_json(folder / "metrics.json"),
         "config": load_config(folder / "config.yaml"),
+        "ekf_cov": np.full((len(t), 3, 3), np.nan),
     }
     for name in ESTIMATES:
         path = folder / f"{name}.tum"
@@ -175,7 +177,7 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
     combo = run.get("combination") or {}
     common = {
         "run": run["folder"].name,
-        "combination": "; ".join(f"{k}={_label(v)}" for k, v in combo.items()),
+        "combination": "; ".join(f"{k}={grid_label(v)}" for k, v in combo.items()),
         "scene": m.get("scene"),
         "seed": m.get("seed"),
         "complete": m.get("complete"),
@@ -189,6 +191,8 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
     }
     # Every estimate over the same steps: those where all of them exist (F0 known).
     present = [n for n in ESTIMATES if np.isfinite(run[n]).any()]
+    if not present:
+        return []
     common_rows = np.all([np.all(np.isfinite(run[n]), axis=1) for n in present], axis=0)
     rows = []
     for name in present:
@@ -201,17 +205,14 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
             "ekf": loc.get("nees_mean"),
             "graph": mapping.get("graph_nees_mean"),
         }.get(name)
+        if name == "ekf":
+            row["nis_mean"] = loc.get("nis_mean")
+            row["line_updates"] = loc.get("line_updates")
         q = (mapping.get("map_quality") or {}).get(name) or {}
         for k in ("f1", "precision", "recall", "chamfer_m", "coverage"):
             row[f"map_{k}"] = q.get(k)
         rows.append(row)
     return rows
-
-
-def _label(v) -> str:
-    if isinstance(v, dict):
-        return ",".join(f"{k}={_label(x)}" for k, x in v.items())
-    return str(v)
 
 
 def _num(v) -> float:
@@ -281,6 +282,20 @@ def report_markdown(rows: list[dict], runs: list[dict], args, figures: list[str]
                 f"- {LABELS[name]}: time-averaged NEES, mean over {len(v)} run(s) "
                 f"{v.mean():.2f}, two-sided 95 % band [{lo:.2f}, {hi:.2f}] ({inside})."
             )
+    ekf = [r for r in rows if r["estimate"] == "ekf"]
+    n_upd = np.array([_num(r.get("line_updates")) for r in ekf])
+    nis = np.array([_num(r.get("nis_mean")) for r in ekf])
+    ok = np.isfinite(n_upd) & np.isfinite(nis) & (n_upd > 0)
+    if ok.any():
+        total = int(n_upd[ok].sum())
+        mean = float(np.sum(nis[ok] * n_upd[ok]) / total)
+        lo, hi = nees_band(total, 2)  # each line update: a 2-dof innovation
+        inside = "inside" if lo <= mean <= hi else "outside"
+        out.append(
+            f"- EKF line updates: mean NIS over {total} updates {mean:.2f}, two-sided 95 % "
+            f"band [{lo:.2f}, {hi:.2f}] ({inside}; the gate, 9.21, cuts the tail, so a mean "
+            "below the band is expected)."
+        )
     out += [
         "",
         "## Maps (against the scene rasterised at sonar height, 1-cell tolerance)",

@@ -203,8 +203,9 @@ def rpe(
 
 
 def nees_band(n_runs: int, dof: int = 3, confidence: float = 0.95) -> tuple[float, float]:
-    """Two-sided band for the mean over ``n_runs`` runs of a ``dof``-dimensional NEES: the
-    sum is chi-square with n_runs * dof degrees of freedom (Bar-Shalom)."""
+    """Two-sided band for the mean of ``n_runs`` independent ``dof``-dimensional normalised
+    errors (a time-averaged NEES per run, or the NIS of single updates): the sum is chi-square
+    with n_runs * dof degrees of freedom (Bar-Shalom)."""
     if n_runs < 1:
         raise ValueError("n_runs: at least one run")
     k = n_runs * dof

@@ -223,16 +223,22 @@ class Localizer:
         if self.known_map is None:
             self._grow_map(rest, out)
 
-    def position_fix(
-        self, xy: np.ndarray, cov: np.ndarray
-    ) -> tuple[tuple[np.ndarray, np.ndarray] | None, str]:
-        """Fuse a measured position of the base point in F0 (a door passage). Returns the fix
-        if it passed the gate (else None) and a line for the event log."""
+    def position_fix(self, xy: np.ndarray, cov: np.ndarray) -> tuple[str, str]:
+        """Fuse a measured position of the base point in F0 (a door passage); returns what
+        happened (``fused`` or ``relocalised``) and a line for the event log. The measurement
+        is unambiguous (the robot is in that doorway), so one that fails the gate means the
+        filter has drifted beyond its covariance: it then re-localises, the position taken
+        from the fix and the heading kept."""
         nis = self.ekf.update_position(xy, cov, self.cfg.door_fix_gate)
         where = f"({xy[0]:.3f}, {xy[1]:.3f})"
-        if nis is None:
-            return None, f"door fix at {where} rejected by the gate"
-        return (xy, cov), f"door fix at {where} fused (NIS {nis:.1f})"
+        if nis is not None:
+            return "fused", f"door fix at {where} fused (NIS {nis:.1f})"
+        off = float(np.hypot(*(np.asarray(xy) - self.ekf.pose[:2])))
+        self.ekf.relocalise_position(xy, cov)
+        return (
+            "relocalised",
+            f"door fix at {where} failed the gate ({100 * off:.0f} cm off): re-localised",
+        )
 
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:
         """The fit's covariance times ``reuse``, plus the odometry drift its points share (an

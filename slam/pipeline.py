@@ -69,6 +69,7 @@ class RunResult:
     grid_poses: str = ""  # which poses built it
     map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
+    door_fixes: dict = field(default_factory=dict)  # fused / relocalised
 
     @property
     def steps(self) -> int:
@@ -105,6 +106,8 @@ class RunResult:
                 out["nees_mean"] = float(np.nanmean(e))
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
+            out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
+            out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
         return _clean(out, 5)
 
     def mapping_metrics(self) -> dict:
@@ -301,6 +304,7 @@ def run(
     cmds = np.zeros((n_max + 1, 2))
     ranges = np.full((n_max + 1, cfg.robot.n_sonars), np.nan)
     nis: list[float] = []
+    door_fixes = {"fused": 0, "relocalised": 0}
     f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
     frame = sim.reset()
@@ -340,7 +344,9 @@ def run(
             done = navigator.done
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
-                fix, text = localizer.position_fix(*command.position_fix)
+                fix = command.position_fix
+                kind, text = localizer.position_fix(*fix)
+                door_fixes[kind] += 1
                 logger.event(f"t={frame.t:.2f} s: {text}")
                 est.pose_f0, est.cov_f0 = localizer.ekf.pose, localizer.ekf.cov
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
@@ -429,6 +435,7 @@ def run(
         grid_poses=final_from,
         map_quality=quality,
         ranges=ranges[:n],
+        door_fixes=door_fixes,
     )
 
 

@@ -1,8 +1,8 @@
 """Pose-graph smoothing in F0 with GTSAM: odometry between keyframes, wall lines as factors.
 
 Keyframes are taken every ``keyframe_m`` of travel or ``keyframe_deg`` of turn, and at every
-step where the localiser fused a line (so that each line factor sits on the pose it was seen
-from). Factors:
+step where the localiser extracted a long line or measured a position (so that each factor
+sits on the pose it was measured from). Factors:
 
 * a prior on the first keyframe: the pose and covariance the F0 bootstrap gave the EKF;
 * ``BetweenFactorPose2`` between consecutive keyframes: the relative motion integrated from the
@@ -14,15 +14,21 @@ from). Factors:
   every wall of a known map), a binary one to an (alpha, r) landmark (``Vector2``) for a wall
   found during the run. Snapped walls (indoor walls along the F0 axes) have a prior on alpha;
 * a line fused only for its heading (it matched no wall, its direction is the nearest F0 axis):
-  a unary 1-dof factor on theta.
+  a unary 1-dof factor on theta;
+* a measured position (a door passage, ``navigation.behaviours.DoorPass.fix``): a
+  ``PoseTranslationPrior2D``.
 
 Line factors use a robust kernel (Huber by default, Cauchy as an option). The measurement
 model and its Jacobian are the EKF's (``slam.ekf.predict_line``); gtsam wants the Jacobian in
 the pose's local (body) coordinates, H = J_world blockdiag(R(theta), 1).
 
 iSAM2 runs online (only the new factors and values go into each update); at the end a
-Levenberg-Marquardt batch optimisation starts from the iSAM2 estimate, and the marginal
-covariances of the keyframes are computed.
+Levenberg-Marquardt batch optimisation starts from the iSAM2 estimate. Then every long line of
+the run is paired again with the map walls from the smoothed poses (``reassociate``: gates on
+r that shrink round by round, 0.6, 0.3 and 0.15 m, and 5 deg on alpha; one wall or none) and
+the graph is optimised again after each round: the EKF's gate, drawn around a drifted
+estimate, rejects walls the smoother can place. Last, the marginal covariances of the
+keyframes.
 """
 
 from __future__ import annotations
@@ -227,9 +233,7 @@ class PoseGraph:
         self.n_heading += len(headings)
         if fix is not None:  # a translation prior (F0 axes; gtsam's error is in the world)
             xy, cov = fix
-            self._add(
-                gtsam.PoseTranslationPrior2D(X(i), gtsam.Point2(*xy), self._noise(cov, False))
-            )
+            self._add(gtsam.PoseTranslationPrior2D(X(i), gtsam.Point2(*xy), self._noise(cov, True)))
         made = {id(obs) for obs, _ in added}
         axis_of = {id(obs): axis for obs, axis in headings}
         self.lines.extend(

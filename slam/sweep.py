@@ -19,6 +19,7 @@ field.
 
 from __future__ import annotations
 
+import copy
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,24 +64,17 @@ def _set(data: dict, schema: dict, dotted: str, value: Any, source: str) -> None
 
 
 def _apply(base: dict, overrides: dict[str, Any], source: str) -> dict:
-    data = _deep_copy(base)
+    data = copy.deepcopy(base)
     # Profiles first, so that values set next to them win over the profile's.
     for dotted in sorted(overrides, key=lambda k: not k.endswith(".profile")):
         _set(data, base, dotted, overrides[dotted], source)
     return data
 
 
-def _deep_copy(d):
-    if isinstance(d, dict):
-        return {k: _deep_copy(v) for k, v in d.items()}
-    if isinstance(d, list):
-        return [_deep_copy(v) for v in d]
-    return d
-
-
-def _label(value: Any) -> str:
+def label(value: Any) -> str:
+    """A grid value as it appears in tables: ``k=v,k=v`` for mappings."""
     if isinstance(value, dict):
-        return ",".join(f"{k}={_label(v)}" for k, v in value.items())
+        return ",".join(f"{k}={label(v)}" for k, v in value.items())
     return str(value)
 
 
@@ -119,7 +113,7 @@ def load_sweep(path: Path, overrides: dict[str, Any] | None = None) -> list[Job]
     seed_list = sweep_seeds(seeds, root)
     jobs = []
     for c, combo in enumerate(combos):
-        where = f"{path}: " + (", ".join(f"{k}={_label(v)}" for k, v in combo.items()) or "set")
+        where = f"{path}: " + (", ".join(f"{k}={label(v)}" for k, v in combo.items()) or "set")
         data = _apply(base, {**fixed, **combo}, str(path))
         cfg = parse_config(data, where)
         for i, seed in enumerate(seed_list):

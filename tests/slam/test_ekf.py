@@ -184,3 +184,13 @@ def test_a_position_fix_moves_the_estimate_and_a_far_one_is_gated_out(robot):
     before = ekf.pose
     assert ekf.update_position(truth[:2] + np.array([0.5, 0.0]), R, gate=13.82) is None
     np.testing.assert_array_equal(ekf.pose, before)
+
+
+def test_relocalising_takes_the_position_and_keeps_the_heading(robot):
+    P = np.array([[0.01, 0.002, 0.001], [0.002, 0.02, 0.0005], [0.001, 0.0005, 0.003]])
+    ekf = LineEKF(np.array([1.0, 2.0, 0.4]), P, robot, OdometryConfig())
+    R = np.diag([0.015**2, 0.07**2])
+    ekf.relocalise_position(np.array([3.0, -1.0]), R)
+    np.testing.assert_allclose(ekf.pose, [3.0, -1.0, 0.4])
+    np.testing.assert_allclose(ekf.cov[:2, :2], R)
+    assert ekf.cov[2, 2] == 0.003 and np.all(ekf.cov[:2, 2] == 0)
