@@ -25,8 +25,11 @@ import datetime as dt
 import io
 import json
 import math
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import wait as wait_futures
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +37,7 @@ import numpy as np
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 from slam.files import atomic_write_bytes, atomic_write_text
+from slam.run import StopOnSignal
 from slam.sweep import Job, load_sweep, seed_jobs
 from slam.sweep import label as grid_label
 
@@ -534,33 +538,60 @@ def sweep_jobs(args) -> list[Job]:
     ]
 
 
-def run_sweep(args, jobs: list[Job], out: Path) -> list[Path]:
+def _ignore_interrupts() -> None:
+    """Worker processes finish the run they have: the parent decides when to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def run_sweep(args, jobs: list[Job], out: Path, stop=None) -> list[Path]:
+    """Run the jobs; returns the folders of the runs that finished. With ``stop`` (polled
+    twice a second) true, no new run starts and those under way finish."""
     from tqdm import tqdm
 
     tasks = [(j.cfg.model_dump_json(), str(out / "runs" / j.name)) for j in jobs]
-    bar = {"total": len(tasks), "unit": "run", "disable": args.quiet or None}
-    done = []
+    bar = tqdm(total=len(tasks), unit="run", disable=args.quiet or None)
+    done: list[Path] = []
+    stopped = stop or (lambda: False)
     if args.scheduler is not None or args.dask_local is not None:
         from dask.distributed import Client
-        from dask.distributed import as_completed as dask_completed
 
         cluster = make_local_cluster(args.dask_local) if args.dask_local is not None else None
         try:
             with Client(args.scheduler if cluster is None else cluster, timeout="20s") as client:
-                futures = [
+                pending = {
                     client.submit(_run_one, cfg, folder, args.rrd, pure=False)
                     for cfg, folder in tasks
-                ]
-                for f in tqdm(dask_completed(futures), **bar):
-                    done.append(Path(f.result()))
+                }
+                while pending:
+                    time.sleep(0.2)  # dask's wait() raises on a timeout: poll instead
+                    finished = {f for f in pending if f.done()}
+                    pending -= finished
+                    for f in finished:
+                        done.append(Path(f.result()))
+                        bar.update()
+                    if stopped():
+                        client.cancel([f for f in pending if f.status == "pending"])
+                        pending = {f for f in pending if f.status not in ("cancelled",)}
         finally:
             if cluster is not None:
                 cluster.close()
-        return sorted(done)
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = [pool.submit(_run_one, cfg, folder, args.rrd) for cfg, folder in tasks]
-        for f in tqdm(as_completed(futures), **bar):
-            done.append(Path(f.result()))
+    else:
+        with ProcessPoolExecutor(
+            max_workers=max(1, args.workers), initializer=_ignore_interrupts
+        ) as pool:
+            pending = {pool.submit(_run_one, cfg, folder, args.rrd) for cfg, folder in tasks}
+            while pending:
+                finished, pending = wait_futures(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    if not f.cancelled():
+                        done.append(Path(f.result()))
+                        bar.update()
+                if stopped():
+                    for f in pending:
+                        f.cancel()  # the ones not started yet
+                    pending = {f for f in pending if not f.cancelled()}
+    bar.close()
     return sorted(done)
 
 
@@ -616,7 +647,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [load_run(p) for p in args.runs]  # check every folder before writing anything
         if out.exists() and not args.force:
             raise SceneError(f"--out {out}: folder exists; pass --force to write into it")
-        jobs = []
+        jobs, interrupted = [], None
         if sweeping:
             from slam import pipeline
 
@@ -631,7 +662,18 @@ def main(argv: list[str] | None = None) -> int:
                 json.dumps({j.name: {"seed": j.cfg.seed, **j.combination} for j in jobs}, indent=2)
                 + "\n",
             )
-            runs = [load_run(p) for p in run_sweep(args, jobs, out)]
+            try:
+                with StopOnSignal() as stop:
+                    finished = run_sweep(args, jobs, out, stop)
+            except KeyboardInterrupt:
+                print(
+                    f"{out}: stopped at once by a second interrupt; runs under way are "
+                    "incomplete and nothing was evaluated",
+                    file=sys.stderr,
+                )
+                return 128 + signal.SIGINT
+            interrupted = stop.signum
+            runs = [load_run(p) for p in finished]
             labels = {j.name: j.combination for j in jobs}
             for r in runs:
                 r["combination"] = labels.get(r["folder"].name, {})
@@ -654,7 +696,15 @@ def main(argv: list[str] | None = None) -> int:
     ]
     atomic_write_text(out / "results.json", json.dumps(clean, indent=2) + "\n")
     figs = [] if args.no_figures or not runs else figures(runs, rows, out)
-    atomic_write_text(out / "report.md", report_markdown(rows, runs, args, figs))
+    report = report_markdown(rows, runs, args, figs)
+    if interrupted is not None:
+        report = report.replace(
+            "# Evaluation\n",
+            f"# Evaluation\n\n**Interrupted**: {len(runs)} of {len(jobs)} runs finished; "
+            "the others did not start.\n",
+            1,
+        )
+    atomic_write_text(out / "report.md", report)
     if not args.quiet:
         for name in ESTIMATES:
             v = [r["ate_rmse_m"] for r in rows if r["estimate"] == name]
@@ -664,6 +714,11 @@ def main(argv: list[str] | None = None) -> int:
                     f"worst {np.max(v):.3f} m over {len(v)} run(s)"
                 )
         print(f"report: {out / 'report.md'}")
+    if interrupted is not None:
+        print(
+            f"interrupted: {len(runs)} of {len(jobs)} runs finished and evaluated", file=sys.stderr
+        )
+        return 128 + interrupted
     return 0
 
 

@@ -70,6 +70,7 @@ class RunResult:
     map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
+    interrupted: bool = False  # stopped by a signal before the mission ended
 
     @property
     def steps(self) -> int:
@@ -130,6 +131,7 @@ class RunResult:
     def metrics(self) -> dict:
         return {
             "complete": self.complete,
+            "interrupted": self.interrupted,
             "scene": self.scene_name,
             "seed": self.seed,
             "steps": self.steps,
@@ -260,9 +262,15 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
 
 
 def run(
-    cfg: RunConfig, logger=None, progress: bool = False, prepared: Prepared | None = None
+    cfg: RunConfig,
+    logger=None,
+    progress: bool = False,
+    prepared: Prepared | None = None,
+    stop=None,
 ) -> RunResult:
-    """Simulate ``cfg``'s mission; log to ``logger`` (default: nothing)."""
+    """Simulate ``cfg``'s mission; log to ``logger`` (default: nothing). ``stop``: a callable
+    polled after every control step; when it returns true the run ends there (interrupted)
+    and everything up to that step is returned as usual."""
     logger = logger or NullLogger()
     prepared = prepared or prepare(cfg)
     scene = prepared.scene
@@ -313,7 +321,7 @@ def run(
     wall0 = time.perf_counter()
     bar = tqdm(total=n_max, disable=None if progress else True, unit="step", leave=False)
     k = 0
-    complete = True
+    complete, interrupted = True, False
     while True:
         logger.set_time(k, frame.t)
         if frame.collided:
@@ -391,6 +399,10 @@ def run(
             logger.estimate(est.pose_f0, est.cov_f0, true_f0, odom_f0_now)
             if est.scan_base is not None:
                 logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map, est.nis)
+        if stop is not None and stop():
+            logger.event(f"t={frame.t:.2f} s: interrupted", "WARN")
+            interrupted, complete = True, False
+            break
         if done or k == n_max:
             break
         frame = sim.step(command.wheels)
@@ -436,6 +448,7 @@ def run(
         map_quality=quality,
         ranges=ranges[:n],
         door_fixes=door_fixes,
+        interrupted=interrupted,
     )
 
 

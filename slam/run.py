@@ -1,10 +1,14 @@
 """``python -m slam.run``: simulate a mission and write a run folder.
 
 The folder (``runs/<timestamp>/`` by default) holds the effective ``config.yaml`` (it alone
-reproduces the run), ``run.rrd`` (open it with ``rerun run.rrd``), ``truth.tum`` (the true
-trajectory in F0, TUM format) and ``metrics.json``. Bad input (scene, config, arguments) ends
+reproduces the run), ``run.rrd`` (open it with ``rerun run.rrd``), the trajectories in F0 as
+TUM files (``truth``, ``odometry``, ``ekf`` with ``ekf_cov.npy``, ``graph``), the map
+(``map.pgm``/``map.yaml``, ``map_scale.png``/``map_scale.yaml``, ``logodds.npy``) and
+``metrics.json``. Bad input (scene, config, arguments) ends
 with one line on stderr and exit code 2; nothing that already exists is overwritten unless
-``--force`` is given.
+``--force`` is given. SIGINT or SIGTERM stop the run after the current step: everything up to
+there is written (``metrics.json`` says ``"complete": false, "interrupted": true``, the
+``.rrd`` is closed properly) and the exit code is 128 + the signal (130, 143).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -63,6 +68,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     return p
+
+
+class StopOnSignal:
+    """SIGINT and SIGTERM ask the run to stop after the current step (``stop()`` turns
+    true) instead of killing it, so that the outputs are written; a second SIGINT stops at
+    once. The previous handlers come back on exit."""
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum, frame):
+        if self.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        return False
 
 
 def _fail(message: str) -> int:
@@ -131,10 +164,26 @@ def main(argv: list[str] | None = None) -> int:
 
     logger = RerunLogger(out / "run.rrd", cfg.log.path_every_steps) if cfg.log.rrd else NullLogger()
     try:
-        result = pipeline.run(cfg, logger, progress=not args.quiet, prepared=prepared)
+        with StopOnSignal() as stop:
+            result = pipeline.run(
+                cfg, logger, progress=not args.quiet, prepared=prepared, stop=stop
+            )
+            pipeline.write_outputs(result, cfg, out)
     except (SceneError, ConfigError) as e:
         return _fail(str(e))
-    pipeline.write_outputs(result, cfg, out)
+    except KeyboardInterrupt:
+        print(
+            f"{out}: stopped at once by a second interrupt; the outputs are not written",
+            file=sys.stderr,
+        )
+        return 128 + signal.SIGINT
+    if stop.signum is not None:
+        print(
+            f"{out}: interrupted at t = {result.t[-1]:.2f} s; what was done is written "
+            "(metrics.json: complete false)",
+            file=sys.stderr,
+        )
+        return 128 + stop.signum
     if args.out is None:
         _link_latest(out)
     if not args.quiet:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -174,3 +176,39 @@ def test_a_sweep_file_runs_every_combination(tmp_path):
     proc = _evaluate("--sweep", sweep_file, "--out", tmp_path / "bad")
     assert proc.returncode == 2 and "navigation.avoider=wings" in proc.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_interrupted_sweep_evaluates_the_runs_that_finished(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "slam.evaluate",
+            "--seeds",
+            "40",
+            "--scene",
+            "small_room",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "-q",
+            "--no-figures",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not any((out / "runs").glob("*/metrics.json")):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    finished = sorted(p.parent.name for p in (out / "runs").glob("*/metrics.json"))
+    assert 1 <= len(finished) < 40
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert sorted({r["run"] for r in rows}) == finished
+    assert f"{len(finished)} of 40 runs finished" in (out / "report.md").read_text()

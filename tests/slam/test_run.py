@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +199,35 @@ def test_help_explains_every_option():
     assert proc.returncode == 0
     for opt in ["--scene", "--config", "--seed", "--duration", "--out", "--no-rrd", "--force"]:
         assert opt in proc.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_run_and_keeps_what_was_done(tmp_path, sig):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "slam.run", "--out", str(out), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not (out / "run.rrd").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # well into the mission (the tour takes 15-25 s)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, err
+    assert "interrupted" in err and "Traceback" not in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["complete"] is False and m["interrupted"] is True
+    assert 0 < m["sim_time_s"] < 200
+    t, poses = read_tum(out / "truth.tum")
+    assert len(t) == m["steps"] + 1 and np.all(np.isfinite(poses))
+    for line in (out / "truth.tum").read_text().splitlines()[1:]:
+        assert len(line.split()) == 8  # whole lines only
+    verify = subprocess.run(
+        [str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(out / "run.rrd")],
+        capture_output=True,
+        text=True,
+    )
+    assert verify.returncode == 0, verify.stderr
