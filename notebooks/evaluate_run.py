@@ -16,7 +16,8 @@
 #
 # Load what `python -m slam.run` wrote and reproduce its figures: the trajectories in F0, the
 # errors against the true pose with the EKF's 3σ band, the occupancy map beside the scene, and
-# the accuracy table (`slam.evaluate` does the same for many runs at once).
+# the accuracy table, with `slam.report` (`python -m slam.evaluate` does the same for many
+# runs at once).
 #
 # Set `RUN` to a folder, e.g. `"../runs/latest"`. Left empty, the notebook makes a small one
 # first (the small room, 1 s of wall time) so that it runs anywhere.
@@ -29,7 +30,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, Markdown, display
 
-from slam import evaluate as ev
+from slam import report as ev
 from slam.evaluation import ate, rpe
 
 RUN = ""
