@@ -16,7 +16,6 @@ case).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
@@ -30,11 +29,10 @@ from pydantic import Field, ValidationError
 
 from navigation.kinematics import body_twist, wheel_command
 from navigation.posture import PostureConfig, PostureController, PostureGains
+from sim.cli import OneLineParser, fail
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.strict import StrictModel
-
-EXIT_BAD_INPUT = 2
 
 
 class Pose(StrictModel):
@@ -275,9 +273,7 @@ def figure(study: Study, results: dict[str, list[Trial]]):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m navigation.gains", description=__doc__.split("\n\n")[0]
-    )
+    p = OneLineParser(prog="python -m navigation.gains", description=__doc__.split("\n\n")[0])
     p.add_argument("study", nargs="?", type=Path, help="study YAML (default: the built-in one)")
     p.add_argument("--out", type=Path, help="write gains.md, gains.csv and gains.png here")
     args = p.parse_args(argv)
@@ -286,11 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.out is not None:
             args.out.mkdir(parents=True, exist_ok=True)
     except SceneError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(str(e))
     except OSError as e:
-        print(f"error: --out {args.out}: {e.strerror}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(f"--out {args.out}: {e.strerror}")
     results = run_study(study)
     rows = summary_rows(study, results)
     table = markdown(rows)

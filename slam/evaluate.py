@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.cli import OneLineParser, StopOnSignal, fail
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 from slam.files import atomic_write_text
@@ -44,19 +45,11 @@ from slam.report import (
     report_markdown,
     write_tables,
 )
-from slam.run import StopOnSignal
 from slam.sweep import Job, load_sweep, seed_jobs
-
-EXIT_BAD_INPUT = 2
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog="python -m slam.evaluate",
         description="Accuracy (ATE, RPE, NEES, map quality, goals) over run folders, or over "
         "a sweep of seeds of a mission that it runs first.",
@@ -215,31 +208,26 @@ def _out_dir(args) -> Path:
     return Path("evaluations") / stamp
 
 
-def _fail(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return EXIT_BAD_INPUT
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     sweeping = args.seeds is not None or args.sweep is not None
     if not sweeping and not args.runs:
-        return _fail("give run folders, or --seeds N or --sweep FILE to run a sweep")
+        return fail("give run folders, or --seeds N or --sweep FILE to run a sweep")
     if sweeping and args.runs:
-        return _fail("give either run folders or a sweep (--seeds, --sweep), not both")
+        return fail("give either run folders or a sweep (--seeds, --sweep), not both")
     if args.seeds is not None and args.sweep is not None:
-        return _fail("--seeds and --sweep: give one (a sweep file sets its own seeds)")
+        return fail("--seeds and --sweep: give one (a sweep file sets its own seeds)")
     if args.seeds is not None and args.seeds < 1:
-        return _fail(f"--seeds: expected a positive number, got {args.seeds}")
+        return fail(f"--seeds: expected a positive number, got {args.seeds}")
     for name, v in (("--rpe-m", args.rpe_m), ("--rpe-s", args.rpe_s)):
         if not (math.isfinite(v) and v > 0):
-            return _fail(f"{name}: expected a positive number, got {v}")
+            return fail(f"{name}: expected a positive number, got {v}")
     if args.workers < 1:
-        return _fail(f"--workers: expected a positive number, got {args.workers}")
+        return fail(f"--workers: expected a positive number, got {args.workers}")
     if args.dask_local is not None and args.dask_local < 1:
-        return _fail(f"--dask-local: expected a positive number, got {args.dask_local}")
+        return fail(f"--dask-local: expected a positive number, got {args.dask_local}")
     if (args.scheduler or args.dask_local) and not sweeping:
-        return _fail("--scheduler and --dask-local run sweeps: give --seeds or --sweep")
+        return fail("--scheduler and --dask-local run sweeps: give --seeds or --sweep")
     out = _out_dir(args)
     try:
         runs = [load_run(p) for p in args.runs]  # check every folder before writing anything
@@ -276,9 +264,9 @@ def main(argv: list[str] | None = None) -> int:
             for r in runs:
                 r["combination"] = labels.get(r["folder"].name, {})
     except (SceneError, ConfigError) as e:
-        return _fail(str(e))
+        return fail(str(e))
     except OSError as e:
-        return _fail(f"--out {out}: {e.strerror}")
+        return fail(f"--out {out}: {e.strerror}")
     rows = [row for r in runs for row in evaluate_run(r, args.align, args.rpe_m, args.rpe_s)]
     write_tables(rows, out)
     figs = [] if args.no_figures or not runs else figures(runs, rows, out)

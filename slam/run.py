@@ -20,21 +20,13 @@ import signal
 import sys
 from pathlib import Path
 
+from sim.cli import OneLineParser, StopOnSignal, fail
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 
-EXIT_BAD_INPUT = 2
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad argument in one line (exit 2) instead of usage + error."""
-
-    def error(self, message: str):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
-
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog="python -m slam.run",
         description="Simulate the P3-DX on a scene and write a run folder "
         "(config.yaml, run.rrd, truth.tum, metrics.json).",
@@ -68,39 +60,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     return p
-
-
-class StopOnSignal:
-    """SIGINT and SIGTERM ask the run to stop after the current step (``stop()`` turns
-    true) instead of killing it, so that the outputs are written; a second SIGINT stops at
-    once. The previous handlers come back on exit."""
-
-    def __init__(self):
-        self.signum: int | None = None
-        self._old: dict = {}
-
-    def __call__(self) -> bool:
-        return self.signum is not None
-
-    def _handle(self, signum, frame):
-        if self.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.signum = signum
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False
-
-
-def _fail(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return EXIT_BAD_INPUT
 
 
 def _out_dir(args) -> Path:
@@ -158,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         out = _out_dir(args)
         _make_out_dir(out, args.force)
     except (SceneError, ConfigError) as e:
-        return _fail(str(e))
+        return fail(str(e))
 
     from slam.logger import NullLogger, RerunLogger
 
@@ -170,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             pipeline.write_outputs(result, cfg, out)
     except (SceneError, ConfigError) as e:
-        return _fail(str(e))
+        return fail(str(e))
     except KeyboardInterrupt:
         print(
             f"{out}: stopped at once by a second interrupt; the outputs are not written",
