@@ -25,6 +25,7 @@ run: $(RUN_STAMP)
 
 test: $(TEST_STAMP)
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m jupytext --quiet --to ipynb notebooks/*.py
 	$(PY) -m pytest -q --nbmake notebooks/*.ipynb
 
 bench: $(RUN_STAMP)

@@ -1,5 +1,5 @@
-"""The notebooks are jupytext pairs: each .ipynb holds exactly the cells of its .py (no
-outputs), so that what `make test` executes is what is reviewed."""
+"""The notebooks are jupytext pairs kept as their ``.py`` (percent format) side: `make test`
+writes the ``.ipynb`` side from it and executes that, so what runs is what is reviewed."""
 
 from __future__ import annotations
 
@@ -17,12 +17,14 @@ def test_the_three_notebooks_are_there():
 
 
 @pytest.mark.parametrize("py", PAIRS, ids=lambda p: p.stem)
-def test_each_pair_is_in_sync(py):
+def test_each_is_a_paired_percent_notebook(py):
+    nb = jupytext.read(py)
+    assert nb.metadata["jupytext"]["formats"] == "ipynb,py:percent"
+    kinds = [c.cell_type for c in nb.cells]
+    assert kinds[0] == "markdown" and kinds.count("code") >= 3
     ipynb = py.with_suffix(".ipynb")
-    assert ipynb.exists(), f"{ipynb.name} missing: run jupytext --sync {py.name}"
-    a = jupytext.read(py)
-    b = jupytext.read(ipynb)
-    cells_a = [(c.cell_type, c.source.strip()) for c in a.cells]
-    cells_b = [(c.cell_type, c.source.strip()) for c in b.cells]
-    assert cells_a == cells_b, f"{py.name} and {ipynb.name} differ: run jupytext --sync"
-    assert all(not c.get("outputs") for c in b.cells if c.cell_type == "code")
+    if ipynb.exists():  # written by make test, or by Jupyter: the same cells
+        other = jupytext.read(ipynb)
+        assert [c.source.strip() for c in other.cells] == [c.source.strip() for c in nb.cells], (
+            f"{ipynb.name} is older than {py.name}: run jupytext --sync {py.name}"
+        )
