@@ -213,9 +213,10 @@ class DoorPass:
         if self._front_x is None or self.fixed:
             return None
         self._side_hist.append((float(ranges[LEFT_FRONT]), float(ranges[RIGHT_FRONT])))
+        del self._side_hist[:-3]  # the last three readings
         if len(self._side_hist) < 3:
             return None
-        h = np.array(self._side_hist[-3:])
+        h = np.array(self._side_hist)
         if not np.all(h < 0.5) or np.ptp(h, axis=0).max() > 0.01:
             return None
         left, right = h[-1]
