@@ -11,7 +11,9 @@ Two phases:
    (y0 = 0 and x0 = 0) and grows with well-supported lines that match nothing, optionally
    snapped to the F0 axes (indoor walls are orthogonal).
 
-Each buffered return takes part in several extractions; the line covariance is inflated by
+Door passages add position fixes (``position_fix``: measured by the navigator's door
+behaviour from the side sonars, fused through a gate, and re-localising the filter when they
+fail it). Each buffered return takes part in several extractions; the line covariance is inflated by
 how many (``reuse``), so that the filter does not count the same echo as new evidence twice.
 Estimators take measurements only: they never step the world.
 """
