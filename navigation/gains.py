@@ -29,7 +29,7 @@ from pydantic import Field, ValidationError
 
 from navigation.kinematics import body_twist, wheel_command
 from navigation.posture import PostureConfig, PostureController, PostureGains
-from sim.cli import OneLineParser, fail
+from sim.cli import OneLineParser, fail, markdown_table
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.strict import StrictModel
@@ -222,21 +222,37 @@ def summary_rows(study: Study, results: dict[str, list[Trial]]) -> list[dict]:
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = [
-        "| case | k_rho, k_alpha, k_beta | locally stable | strong margin | converged | time "
-        "median / max [s] | final rho median [m] | final dtheta median [deg] | runs where "
-        "alpha leaves its interval |",
-        "|---|---|---|---|---|---|---|---|---|",
+    header = [
+        "case",
+        "k_rho, k_alpha, k_beta",
+        "locally stable",
+        "strong margin",
+        "converged",
+        "time median / max [s]",
+        "final rho median [m]",
+        "final dtheta median [deg]",
+        "runs where alpha leaves its interval",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['case']} | {r['k_rho']:g}, {r['k_alpha']:g}, {r['k_beta']:g} | "
-            f"{'yes' if r['locally_stable'] else 'no'} | {r['strong_margin']:+.2f} | "
-            f"{r['converged']}/{r['starts']} | {r['time_median_s']:.2f} / {r['time_max_s']:.2f} | "
-            f"{r['final_rho_median_m']:.3g} | {r['final_dtheta_median_deg']:.3g} | "
-            f"{r['runs_alpha_left_interval']} |"
+    return (
+        markdown_table(
+            header,
+            [
+                [
+                    r["case"],
+                    f"{r['k_rho']:g}, {r['k_alpha']:g}, {r['k_beta']:g}",
+                    "yes" if r["locally_stable"] else "no",
+                    f"{r['strong_margin']:+.2f}",
+                    f"{r['converged']}/{r['starts']}",
+                    f"{r['time_median_s']:.2f} / {r['time_max_s']:.2f}",
+                    f"{r['final_rho_median_m']:.3g}",
+                    f"{r['final_dtheta_median_deg']:.3g}",
+                    r["runs_alpha_left_interval"],
+                ]
+                for r in rows
+            ],
         )
-    return "\n".join(lines) + "\n"
+        + "\n"
+    )
 
 
 def figure(study: Study, results: dict[str, list[Trial]]):

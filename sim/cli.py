@@ -1,5 +1,5 @@
-"""What the command-line tools share: one-line errors with exit code 2, and stopping on a
-signal after the current step instead of dying in the middle of a write."""
+"""What the command-line tools share: one-line errors with exit code 2, stopping on a signal
+after the current step instead of dying in the middle of a write, and Markdown tables."""
 
 from __future__ import annotations
 
@@ -15,6 +15,13 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def markdown_table(header: list[str], rows: list[list]) -> str:
+    """A Markdown table: the header, the separator, one line per row (cells as given)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
 
 
 def fail(message: str) -> int:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim import geometry as geo
+from sim.cli import OneLineParser, markdown_table
 from sim.simulator import Simulator
 from slam import pipeline
 from slam.config import RunConfig
@@ -153,28 +154,37 @@ def evaluate(
 
 
 def markdown(stats: dict[str, MethodStats]) -> str:
-    lines = [
-        "| segmenter | lines | false positives | walls with >= 20 points | alpha bias | "
-        "sigma_alpha | r bias | sigma_r |",
-        "|---|---|---|---|---|---|---|---|",
+    header = [
+        "segmenter",
+        "lines",
+        "false positives",
+        "walls with >= 20 points",
+        "alpha bias",
+        "sigma_alpha",
+        "r bias",
+        "sigma_r",
     ]
+    rows = []
     for name, st in stats.items():
         r = st.row(name)
-        lines.append(
-            f"| {name} | {r['lines']} | {100 * r['false_positive_rate']:.0f} % | "
-            f"{r['n_walls_20pts']} | {r['alpha_bias_deg']:+.2f} deg | "
-            f"{r['sigma_alpha_deg']:.2f} deg | {100 * r['r_bias_m']:+.2f} cm | "
-            f"{100 * r['sigma_r_m']:.2f} cm |"
+        rows.append(
+            [
+                name,
+                r["lines"],
+                f"{100 * r['false_positive_rate']:.0f} %",
+                r["n_walls_20pts"],
+                f"{r['alpha_bias_deg']:+.2f} deg",
+                f"{r['sigma_alpha_deg']:.2f} deg",
+                f"{100 * r['r_bias_m']:+.2f} cm",
+                f"{100 * r['sigma_r_m']:.2f} cm",
+            ]
         )
-    return "\n".join(lines)
+    return markdown_table(header, rows)
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
 
-    p = argparse.ArgumentParser(
-        prog="python -m slam.linetrials", description=__doc__.split("\n")[0]
-    )
+    p = OneLineParser(prog="python -m slam.linetrials", description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=5, help="replays of the default mission")
     p.add_argument("--every", type=int, default=40, help="segment the buffer every N steps")
     args = p.parse_args(argv)

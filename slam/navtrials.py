@@ -16,6 +16,7 @@ import numpy as np
 
 from navigation.navigator import Task
 from sim import geometry as geo
+from sim.cli import OneLineParser, markdown_table
 from sim.compiled import CompiledScene
 from sim.render import rasterize
 from slam import pipeline
@@ -159,26 +160,36 @@ def compare(
     return rows
 
 
-def markdown_table(rows: list[dict]) -> str:
-    lines = [
-        "| avoider | success | runs with a collision | collisions | median time [s] | "
-        "median path [m] | escapes |",
-        "|---|---|---|---|---|---|---|",
+def results_table(rows: list[dict]) -> str:
+    header = [
+        "avoider",
+        "success",
+        "runs with a collision",
+        "collisions",
+        "median time [s]",
+        "median path [m]",
+        "escapes",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['avoider']} | {r['success']}/{r['trials']} "
-            f"({100 * r['success'] / r['trials']:.0f} %) | {r['runs_with_collision']} | "
-            f"{r['collisions']} | {r['median_time_s']:.1f} | {r['median_path_m']:.2f} | "
-            f"{r['escapes']} |"
-        )
-    return "\n".join(lines)
+    return markdown_table(
+        header,
+        [
+            [
+                r["avoider"],
+                f"{r['success']}/{r['trials']} ({100 * r['success'] / r['trials']:.0f} %)",
+                r["runs_with_collision"],
+                r["collisions"],
+                f"{r['median_time_s']:.1f}",
+                f"{r['median_path_m']:.2f}",
+                r["escapes"],
+            ]
+            for r in rows
+        ],
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
 
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m slam.navtrials",
         description="Random start/goal trials in the advRob main room.",
     )
@@ -198,9 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--trials must be positive")
     if not args.clearance >= 0:
         p.error("--clearance must be >= 0")
-    print(
-        markdown_table(compare(args.trials, args.seed, args.avoiders, clearance_m=args.clearance))
-    )
+    print(results_table(compare(args.trials, args.seed, args.avoiders, clearance_m=args.clearance)))
     return 0
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.cli import markdown_table
 from sim.scene import SceneError
 from slam.config import load_config
 from slam.files import atomic_write_bytes, atomic_write_text
@@ -155,13 +156,12 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
 
 
 def _num(v) -> float:
-    return float(v) if isinstance(v, int | float) and v is not None else math.nan
+    return float(v) if isinstance(v, int | float) else math.nan
 
 
 def summary_table(rows: list[dict], keys: list[tuple[str, str, str]]) -> str:
     """Markdown: one line per estimate, ``median (min-max)`` of each key."""
-    head = "| estimate | " + " | ".join(label for _, label, _ in keys) + " |"
-    lines = [head, "|" + "---|" * (len(keys) + 1)]
+    lines = []
     for name in ESTIMATES:
         sel = [r for r in rows if r["estimate"] == name]
         if not sel:
@@ -177,8 +177,8 @@ def summary_table(rows: list[dict], keys: list[tuple[str, str, str]]) -> str:
                 if len(v) > 1
                 else f"{v[0]:{fmt}}"
             )
-        lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        lines.append([LABELS[name], *cells])
+    return markdown_table(["estimate", *(label for _, label, _ in keys)], lines)
 
 
 def report_markdown(
@@ -277,12 +277,7 @@ def report_markdown(
         ]
     combos = list(dict.fromkeys(r["combination"] for r in rows if r.get("combination")))
     if combos:
-        out += [
-            "## Per combination",
-            "",
-            "| combination | estimate | runs | ATE RMSE [m] | goals | collisions |",
-            "|---|---|---|---|---|---|",
-        ]
+        table = []
         for c in combos:
             for name in ESTIMATES:
                 sel = [r for r in rows if r["combination"] == c and r["estimate"] == name]
@@ -292,11 +287,18 @@ def report_markdown(
                 g = sum(_num(r["goals_reached"]) for r in sel)
                 gt = sum(_num(r["goals_total"]) for r in sel)
                 col = sum(_num(r["collisions"]) for r in sel)
-                out.append(
-                    f"| {c} | {LABELS[name]} | {len(sel)} | {np.nanmedian(v):.3f} "
-                    f"({np.nanmin(v):.3f}–{np.nanmax(v):.3f}) | {g:.0f}/{gt:.0f} | {col:.0f} |"
+                table.append(
+                    [
+                        c,
+                        LABELS[name],
+                        len(sel),
+                        f"{np.nanmedian(v):.3f} ({np.nanmin(v):.3f}–{np.nanmax(v):.3f})",
+                        f"{g:.0f}/{gt:.0f}",
+                        f"{col:.0f}",
+                    ]
                 )
-        out.append("")
+        header = ["combination", "estimate", "runs", "ATE RMSE [m]", "goals", "collisions"]
+        out += ["## Per combination", "", markdown_table(header, table), ""]
     if figures:
         out += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     out += [
