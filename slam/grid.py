@@ -113,9 +113,6 @@ class OccupancyGrid:
     def resolution(self) -> float:
         return self.cfg.resolution_m
 
-    def reset(self) -> None:
-        self.logodds[:] = 0.0
-
     def cell_of(self, xy: np.ndarray) -> np.ndarray:
         """(row, col) integer indices of points (N, 2) in F0 (may be outside the grid)."""
         ij = np.floor((np.asarray(xy, dtype=float) - self.origin) / self.resolution).astype(int)
@@ -192,19 +189,6 @@ class OccupancyGrid:
 
     def occupied(self) -> np.ndarray:
         return self.logodds > logit(self.cfg.occupied_thresh)
-
-    def trinary(self) -> np.ndarray:
-        """ROS OccupancyGrid values per cell: 100 occupied, 0 free, -1 unknown (int8)."""
-        p = self.probability()
-        out = np.full(p.shape, -1, dtype=np.int8)
-        out[p > self.cfg.occupied_thresh] = 100
-        out[p < self.cfg.free_thresh] = 0
-        return out
-
-    def extent(self) -> tuple[float, float, float, float]:
-        x0, y0 = self.origin
-        res = self.resolution
-        return (x0, x0 + self.width * res, y0, y0 + self.height * res)
 
 
 def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:

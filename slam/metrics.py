@@ -18,10 +18,6 @@ def ate_rmse(est: np.ndarray, truth: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def heading_errors(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    return geo.wrap_angle(est[:, 2] - truth[:, 2])
-
-
 def nees(est: np.ndarray, cov: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Normalised estimation error squared per row (3 dof); NaN where there is no estimate."""
     out = np.full(len(est), np.nan)

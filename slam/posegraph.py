@@ -98,12 +98,9 @@ def line_error(pose: np.ndarray, wall: MapLine, obs: Line):
     return e, H_body, map_line_jacobian(pose, wall)
 
 
-def _pose_of(p) -> np.ndarray:
-    return np.array([p.x(), p.y(), p.theta()])
-
-
 def _pose(values, key) -> np.ndarray:
-    return _pose_of(values.atPose2(key))
+    p = values.atPose2(key)
+    return np.array([p.x(), p.y(), p.theta()])
 
 
 @dataclass
@@ -298,10 +295,6 @@ class PoseGraph:
         return gtsam.CustomFactor(noise, [X(i)], heading)
 
     # ---------------------------------------------------------------------------------------
-    def online_pose(self) -> np.ndarray:
-        """The iSAM2 estimate of the latest keyframe."""
-        return _pose_of(self.isam.calculateEstimatePose2(X(len(self.key_steps) - 1)))
-
     def online_poses(self) -> np.ndarray:
         est = self.isam.calculateEstimate()
         return np.array([_pose(est, X(i)) for i in range(len(self.key_steps))])
