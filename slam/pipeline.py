@@ -365,14 +365,12 @@ def run(
                 if not graph.started:
                     graph.start(k, est.pose_f0, est.cov_f0)
                 else:
-                    new = {id(line) for line, _ in est.added}  # their wall factor says it all
-                    headings = [(ln, a) for ln, a in est.headings if id(ln) not in new]
                     graph.step(
                         k,
                         *est.increments,
                         est.pose_f0,
                         est.fused,
-                        headings,
+                        est.headings,
                         est.added,
                         localizer.ekf.map,
                         est.candidates,

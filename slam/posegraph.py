@@ -219,6 +219,9 @@ class PoseGraph:
             )
         )
         self._rel, self._rel_cov = np.zeros(3), np.zeros((3, 3))
+        made = {id(obs) for obs, _ in added}
+        # A line that made a wall: its wall factor says it all (no heading factor besides).
+        headings = [(obs, axis) for obs, axis in headings if id(obs) not in made]
         for obs, j in added:  # a new wall and the line that found it: kept in every round
             self._new_landmark(j, line_map[j])
             self._add(self._line_factor(i, obs, j, line_map[j]))
@@ -231,7 +234,6 @@ class PoseGraph:
         if fix is not None:  # a translation prior (F0 axes; gtsam's error is in the world)
             xy, cov = fix
             self._add(gtsam.PoseTranslationPrior2D(X(i), gtsam.Point2(*xy), self._noise(cov, True)))
-        made = {id(obs) for obs, _ in added}
         axis_of = {id(obs): axis for obs, axis in headings}
         self.lines.extend(
             (i, obs, axis_of.get(id(obs))) for obs in candidates if id(obs) not in made
