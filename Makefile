@@ -28,7 +28,16 @@ test: $(TEST_STAMP)
 	$(PY) -m jupytext --quiet --to ipynb notebooks/*.py
 	$(PY) -m pytest -q --nbmake notebooks/*.ipynb
 
-bench: $(RUN_STAMP)
+# Peers timed beside ours, in their own environment (never imported by the toolkit).
+PEERS := benchmarks/.peers
+PEERS_STAMP := $(PEERS)/.installed
+
+$(PEERS_STAMP):
+	$(PYTHON) -m venv $(PEERS)
+	$(PEERS)/bin/python -m pip install --quiet ir-sim==2.12.0
+	touch $@
+
+bench: $(RUN_STAMP) $(PEERS_STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 lint: $(TEST_STAMP)

@@ -18,6 +18,7 @@ that command is used as is, so the final posture is exactly the Siegwart control
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -110,12 +111,18 @@ class DynamicWindow:
 
     # ---------------------------------------------------------------------------------------
     def maybe_replan(
-        self, memory_points: np.ndarray, goal_xy: np.ndarray, pose: np.ndarray, t: float
+        self,
+        memory_points: np.ndarray | Callable[[], np.ndarray],
+        goal_xy: np.ndarray,
+        pose: np.ndarray,
+        t: float,
     ) -> None:
-        """Refresh the navigation function every ``replan_s`` or when the goal moves."""
+        """Refresh the navigation function every ``replan_s`` or when the goal moves; the
+        remembered obstacle points (N, 2) may be given as a function, called only then."""
         moved = self._plan_goal is None or np.hypot(*(goal_xy - self._plan_goal)) > 1e-6
         if moved or t - self._plan_t >= self.cfg.replan_s:
-            blocked = blocked_cells(memory_points, self.navfn, self.cfg.inflate_m)
+            pts = memory_points() if callable(memory_points) else memory_points
+            blocked = blocked_cells(pts, self.navfn, self.cfg.inflate_m)
             self.navfn.plan(blocked, goal_xy, pose[:2], self._cell_cost)
             self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
 

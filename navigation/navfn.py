@@ -39,12 +39,18 @@ class NavigationFunction:
             src.append(a)
             dst.append(b)
             length.append(np.full(a.size, cell_m * math.hypot(dr, dc)))
-        self._src = np.concatenate(src + dst)  # both directions
-        self._dst = np.concatenate(dst + src)
-        self._len = np.concatenate(length + length)
+        src, dst = np.concatenate(src + dst), np.concatenate(dst + src)  # both directions
+        length = np.concatenate(length + length)
+        # Edges sorted by row of the (dst, src) matrix once, so each plan only fills in the
+        # weights of a fixed CSR structure.
+        order = np.lexsort((src, dst))
+        self._src, self._dst, self._len = src[order], dst[order], length[order]
         self._n = rows * cols
+        self._indptr = np.searchsorted(self._dst, np.arange(self._n + 1)).astype(np.int32)
+        self._indices = self._src.astype(np.int32)
         self.cost = np.zeros(self.shape)
         self.goal: np.ndarray | None = None
+        self._inputs: tuple | None = None  # (blocked, goal cell, cell cost) of the last plan
 
     def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
         c, r = np.floor((np.asarray(xy, dtype=float) - self.origin) / self.cell).astype(int)
@@ -67,14 +73,19 @@ class NavigationFunction:
         for xy in (goal_xy, robot_xy):
             r, c = self.cell_of(xy)
             blocked[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2] = False
+        r, c = self.cell_of(goal_xy)
+        inputs = (blocked, r * self.shape[1] + c, cell_cost)
+        if self._inputs is not None and _same_inputs(self._inputs, inputs):
+            self.goal = np.asarray(goal_xy, dtype=float).copy()
+            return  # the field would come out the same
+        self._inputs = (blocked, inputs[1], None if cell_cost is None else cell_cost.copy())
         flat = blocked.ravel()
         weight = self._len * np.where(flat[self._src] | flat[self._dst], _BLOCKED_COST, 1.0)
         if cell_cost is not None:
             cc = cell_cost.ravel()
             weight = weight * (0.5 * (cc[self._src] + cc[self._dst]))
-        graph = csr_matrix((weight, (self._dst, self._src)), shape=(self._n, self._n))
-        r, c = self.cell_of(goal_xy)
-        dist = dijkstra(graph, directed=True, indices=r * self.shape[1] + c)
+        graph = csr_matrix((weight, self._indices, self._indptr), shape=(self._n, self._n))
+        dist = dijkstra(graph, directed=True, indices=inputs[1])
         self.cost = dist.reshape(self.shape)
         self.goal = np.asarray(goal_xy, dtype=float).copy()
 
@@ -90,6 +101,15 @@ class NavigationFunction:
         top = k[r0, c0] * (1 - tx) + k[r0, c0 + 1] * tx
         bottom = k[r0 + 1, c0] * (1 - tx) + k[r0 + 1, c0 + 1] * tx
         return top * (1 - ty) + bottom * ty
+
+
+def _same_inputs(a: tuple, b: tuple) -> bool:
+    (blocked_a, goal_a, cost_a), (blocked_b, goal_b, cost_b) = a, b
+    if goal_a != goal_b or not np.array_equal(blocked_a, blocked_b):
+        return False
+    if cost_a is None or cost_b is None:
+        return cost_a is cost_b
+    return np.array_equal(cost_a, cost_b)
 
 
 def _neighbour_pairs(idx: np.ndarray, dr: int, dc: int) -> tuple[np.ndarray, np.ndarray]:

@@ -334,7 +334,7 @@ class Navigator:
             goal_xy = self.posture.goal[:2]
             if self._k % self.cfg.dwa_every_steps == 0 or self._held is None:
                 pts = self.memory.points_near(pose[:2], self.dwa.reach_m, t)
-                self.dwa.maybe_replan(self.memory_points(t), goal_xy, pose, t)
+                self.dwa.maybe_replan(lambda: self.memory_points(t), goal_xy, pose, t)
                 path = (
                     self.posture.predict(pose, self.cfg.dwa.horizon_s)
                     if ref.rho < self.cfg.dwa.handover_m

@@ -81,6 +81,8 @@ class Simulator:
         self._blocking_grid = SegmentGrid.build(
             scene.blocking, scene.bounds, robot.footprint_radius_m + 0.05
         )
+        self._blocking_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._footprint_r2 = robot.footprint_radius_m**2
         d = cfg.drive
         self._r_nominal = robot.wheel_radius_m
         self._r_true = (
@@ -153,9 +155,27 @@ class Simulator:
     def _contacts(self, pose: np.ndarray) -> list[str]:
         cell = self._blocking_grid.cell_index(pose[0], pose[1])
         candidates = None if cell is None else self._blocking_grid.cells[cell]
-        if candidates is not None and len(candidates) == 0:
-            return []
+        if candidates is not None:
+            if len(candidates) == 0:
+                return []
+            # Narrow phase: no candidate comes within the footprint's circumradius.
+            a, d, inv_len2 = self._near_blocking(cell, candidates)
+            t = np.clip(((pose[:2] - a) * d).sum(axis=1) * inv_len2, 0.0, 1.0)
+            q = a + t[:, None] * d - pose[:2]
+            if float((q * q).sum(axis=1).min()) > self._footprint_r2:
+                return []
         return self.scene.footprint_contacts(pose, self.robot, candidates, inside_check=False)
+
+    def _near_blocking(self, cell: int, candidates: np.ndarray):
+        """Start points, directions and inverse squared lengths of a cell's blocking
+        segments, prepared on the cell's first visit."""
+        arrays = self._blocking_cache.get(cell)
+        if arrays is None:
+            seg = self.scene.blocking
+            a, d = seg.a[candidates], seg.b[candidates] - seg.a[candidates]
+            arrays = (a, d, 1.0 / np.maximum((d * d).sum(axis=1), 1e-18))
+            self._blocking_cache[cell] = arrays
+        return arrays
 
     def sensor_poses(self, pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World positions (S, 2) and beam yaws (S,) of the sonars at ``pose`` (default: now)."""

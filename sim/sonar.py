@@ -137,7 +137,7 @@ def cone_ranges(
     e[n_s:, 0], e[n_s:, 1] = np.sin(right), -np.cos(right)
     s2 = np.concatenate([sensor_xy, sensor_xy])
     # Constraint e . (A - s) + t e . D <= 0 for the segment point A + t D.
-    neg_c0 = np.einsum("ij,ij->i", e, s2)[:, None] - e @ seg.a_t
+    neg_c0 = (e[:, 0] * s2[:, 0] + e[:, 1] * s2[:, 1])[:, None] - e @ seg.a_t
     cd = e @ seg.d_t
     cd[cd == 0.0] = 1e-300  # parallel to a cone edge: the sign of c0 decides, as it should
     t = neg_c0 / cd
@@ -154,7 +154,7 @@ def cone_ranges(
     h = seg.na - sensor_xy @ seg.n_t  # signed perpendicular distance of the sensor to each line
     ok = (t_lo <= t_hi) & (dist2 <= range_max * range_max)
     ok &= dist2 * (cos_incidence * cos_incidence) <= h * h * (1.0 + 1e-12)
-    return np.sqrt(np.min(np.where(ok, dist2, np.inf), axis=1))
+    return np.sqrt(np.min(dist2, axis=1, initial=np.inf, where=ok))
 
 
 class SonarModel:

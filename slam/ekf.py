@@ -158,23 +158,29 @@ class LineEKF:
         cands = []
         P = self.kf.P
         x = self.pose
-        ends = [_to_f0(x, obs.endpoints()) for obs in lines]
-        sigma_xy = math.sqrt(max(P[0, 0], P[1, 1]))
+        ends: list[np.ndarray] | None = None  # observations' end points in F0, when needed
+        margin = self.extent_margin_m + 3.0 * math.sqrt(max(P[0, 0], P[1, 1]))
         for j, m in enumerate(self.map):
             if not m.seen_from(x):
                 continue  # the robot is behind this face of the wall
             z_hat, H = predict_line(x, m)
+            HPH = H @ P @ H.T
             for i, obs in enumerate(lines):
                 if m.t0 is not None:
                     # Only walls the observation overlaps (up to a margin that grows with the
                     # pose uncertainty): a chair's edge is not the far end of the partition.
+                    if ends is None:
+                        ends = [_to_f0(x, o.endpoints()) for o in lines]
                     t = m.along(ends[i])
-                    margin = self.extent_margin_m + 3.0 * sigma_xy
                     if t.max() < m.t0 - margin or t.min() > m.t1 + margin:
                         continue
-                v = _residual([obs.alpha, obs.r], z_hat)
-                S = H @ P @ H.T + observation_cov(x, m, obs)
-                d2 = float(v @ np.linalg.solve(S, v))
+                v0, v1 = wrap_angle(obs.alpha - float(z_hat[0])), obs.r - float(z_hat[1])
+                S = HPH + observation_cov(x, m, obs)
+                # v^T S^-1 v for the 2 x 2 S, in closed form
+                det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+                d2 = float(
+                    (S[1, 1] * v0 * v0 - (S[0, 1] + S[1, 0]) * v0 * v1 + S[0, 0] * v1 * v1) / det
+                )
                 if d2 <= self.gate:
                     cands.append((d2, i, j))
         cands.sort()
@@ -197,18 +203,13 @@ class LineEKF:
         done = []
         for match in self.associate(lines):
             obs, m = lines[match.observation], self.map[match.map_index]
-
-            def hjac(x, m=m):
-                return predict_line(x[:, 0], m)[1]
-
-            def hx(x, m=m):
-                return predict_line(x[:, 0], m)[0].reshape(2, 1)
-
+            # filterpy evaluates both at the prior state: predict the line once.
+            z_hat, H = predict_line(self.pose, m)
             z = np.array([[obs.alpha], [obs.r]])
             self.kf.update(
                 z,
-                hjac,
-                hx,
+                lambda x, H=H: H,
+                lambda x, z_hat=z_hat: z_hat.reshape(2, 1),
                 R=observation_cov(self.pose, m, obs),
                 residual=lambda a, b: _residual(a[:, 0], b[:, 0]).reshape(2, 1),
             )

@@ -48,6 +48,7 @@ def _votes(bp: BufferPoints, cfg: HoughConfig, phi_offsets: np.ndarray):
     phi = np.where(flip, phi + math.pi, phi)
     rho = np.abs(rho)
     n_phi = round(360.0 / cfg.phi_step_deg)
+    # Bin of the normal angle counted from -180 deg, modulo a full turn.
     i = np.floor((np.degrees(wrap_angle(phi)) + 180.0) / cfg.phi_step_deg).astype(int) % n_phi
     j = np.floor(rho / cfg.rho_step_m).astype(int)
     return i, j, n_phi, round(cfg.rho_max_m / cfg.rho_step_m)
@@ -71,10 +72,15 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
     offsets = np.arange(-half, half + 1e-9, step)
     i, j, n_phi, n_rho = _votes(bp, hough, offsets)
     ok = j < n_rho
-    flat = np.where(ok, i * n_rho + j, -1)  # (returns, bearings) -> accumulator cell
-    acc = np.bincount(flat[ok], minlength=n_phi * n_rho).reshape(n_phi, n_rho).astype(np.float32)
+    # Only the rho columns that got votes: the peak search scans the whole accumulator.
+    n_used = int(j[ok].max()) + 2 if ok.any() else 1
+    flat = np.where(ok, i * n_used + j, -1)
+    acc = np.bincount(flat[ok], minlength=n_phi * n_used).reshape(n_phi, n_used)
     active = np.ones(len(bp.ranges), dtype=bool)
     tangents = np.zeros((len(bp.ranges), 2))
+    drift_var = bp.drift_var
+    beam = np.column_stack([np.cos(bp.sensor_yaw), np.sin(bp.sensor_yaw)])
+    cos_cone = math.cos(half + step)
     out: list[Segment] = []
     for _ in range(4 * seg.max_lines):
         if len(out) >= seg.max_lines or active.sum() < seg.min_points:
@@ -89,20 +95,16 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
         # wall, lies in its cone and its tangent line is the peak's. That normal is n, or -n
         # when the base origin lies beyond the wall (then the vote was flipped).
         sn = bp.sensor_xy @ n
-        fwd = (np.abs(wrap_angle(phi_pk - bp.sensor_yaw)) <= half + step) & (
-            np.abs(sn + bp.ranges - rho_pk) < hough.support_m
-        )
-        bwd = (np.abs(wrap_angle(phi_pk + math.pi - bp.sensor_yaw)) <= half + step) & (
-            np.abs(sn - bp.ranges - rho_pk) < hough.support_m
-        )
+        cos_off = beam @ n  # cosine of the angle between the beam and n
+        fwd = (cos_off >= cos_cone) & (np.abs(sn + bp.ranges - rho_pk) < hough.support_m)
+        bwd = (cos_off <= -cos_cone) & (np.abs(sn - bp.ranges - rho_pk) < hough.support_m)
         idx = np.nonzero(active & (fwd | bwd))[0]
         if len(idx) == 0:
             # Only smoothing made this a peak: clear its neighbourhood and look again.
-            acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0.0
+            acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
             continue
         # Retire these returns' votes, so the next peak is another wall.
-        gone = flat[idx][ok[idx]]
-        acc.ravel()[:] -= np.bincount(gone, minlength=acc.size)
+        np.subtract.at(acc.reshape(-1), flat[idx][ok[idx]], 1)
         active[idx] = False
         side = np.where(fwd[idx], 1.0, -1.0)[:, None]
         pts = bp.sensor_xy[idx] + side * bp.ranges[idx, None] * n
@@ -112,7 +114,7 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
         if len(idx) < seg.min_points:
             continue
         cov = (hough.sigma_range_m**2 * n[:, None] * n[None, :])[None] + (
-            bp.drift_var[idx, None, None] + 1e-6
+            drift_var[idx, None, None] + 1e-6
         ) * np.eye(2)[None]
         line = fit_line(pts, cov)
         if line.length >= seg.min_length_m:

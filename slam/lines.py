@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -75,34 +76,50 @@ def polar_to_points(
     return pts, cov
 
 
-def _fit_weighted(pts: np.ndarray, w: np.ndarray) -> tuple[float, float, float, float, float]:
-    W = w.sum()
-    xm, ym = (w @ pts[:, 0]) / W, (w @ pts[:, 1]) / W
-    dx, dy = pts[:, 0] - xm, pts[:, 1] - ym
-    sxx, syy, sxy = w @ (dx * dx), w @ (dy * dy), w @ (dx * dy)
+class _Moments(NamedTuple):
+    """Weighted centroid and second moments of a point set, and the line they give."""
+
+    alpha: float
+    r: float
+    centroid: np.ndarray  # (2,)
+    W: float  # sum of the weights
+    d: np.ndarray  # (N, 2) points minus the centroid
+    sxx: float
+    syy: float
+    sxy: float
+
+
+def _fit_weighted(pts: np.ndarray, w: np.ndarray) -> _Moments:
+    W = float(w.sum())
+    m = (w @ pts) / W
+    d = pts - m
+    wdx = w * d[:, 0]
+    sxx, sxy, syy = float(wdx @ d[:, 0]), float(wdx @ d[:, 1]), float((w * d[:, 1]) @ d[:, 1])
     alpha = 0.5 * math.atan2(-2.0 * sxy, syy - sxx)
-    r = xm * math.cos(alpha) + ym * math.sin(alpha)
+    r = m[0] * math.cos(alpha) + m[1] * math.sin(alpha)
     if r < 0:
         r, alpha = -r, alpha + math.pi
-    return wrap_angle(alpha), r, xm, ym, W
+    return _Moments(wrap_angle(alpha), r, m, W, d, sxx, syy, sxy)
 
 
-def _jacobians(pts, w, alpha, xm, ym, W) -> np.ndarray:
-    """d(alpha, r)/d(x_i, y_i) for every point, (N, 2, 2) (rows alpha, r; columns x, y)."""
-    dx, dy = pts[:, 0] - xm, pts[:, 1] - ym
-    sxx, syy, sxy = w @ (dx * dx), w @ (dy * dy), w @ (dx * dy)
-    num, den = -2.0 * sxy, syy - sxx
+def _fit_cov(f: _Moments, w: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Covariance (2 x 2) of (alpha, r): sum over the points of J_i cov_i J_i^T, with J_i =
+    d(alpha, r)/d(x_i, y_i) (rows alpha, r; columns x, y) and each cov_i symmetric."""
+    dx, dy = f.d[:, 0], f.d[:, 1]
+    num, den = -2.0 * f.sxy, f.syy - f.sxx
     q = num * num + den * den
     da_dnum, da_dden = 0.5 * den / q, -0.5 * num / q
-    da_dx = da_dnum * (-2.0 * w * dy) + da_dden * (-2.0 * w * dx)
-    da_dy = da_dnum * (-2.0 * w * dx) + da_dden * (2.0 * w * dy)
-    c, s = math.cos(alpha), math.sin(alpha)
-    lever = -xm * s + ym * c
-    J = np.empty((len(pts), 2, 2))
-    J[:, 0, 0], J[:, 0, 1] = da_dx, da_dy
-    J[:, 1, 0] = w / W * c + lever * da_dx
-    J[:, 1, 1] = w / W * s + lever * da_dy
-    return J
+    a = da_dnum * (-2.0 * w * dy) + da_dden * (-2.0 * w * dx)  # d alpha / d x_i
+    b = da_dnum * (-2.0 * w * dx) + da_dden * (2.0 * w * dy)  # d alpha / d y_i
+    c_, s_ = math.cos(f.alpha), math.sin(f.alpha)
+    lever = -f.centroid[0] * s_ + f.centroid[1] * c_
+    c = w * (c_ / f.W) + lever * a  # d r / d x_i
+    d = w * (s_ / f.W) + lever * b  # d r / d y_i
+    p, o, t = cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]
+    c00 = (a * a) @ p + 2.0 * ((a * b) @ o) + (b * b) @ t
+    c01 = (a * c) @ p + (a * d + b * c) @ o + (b * d) @ t
+    c11 = (c * c) @ p + 2.0 * ((c * d) @ o) + (d * d) @ t
+    return np.array([[c00, c01], [c01, c11]])
 
 
 def fit_line(pts: np.ndarray, cov: np.ndarray | None = None, refine: bool = True) -> Line:
@@ -118,15 +135,13 @@ def fit_line(pts: np.ndarray, cov: np.ndarray | None = None, refine: bool = True
         cov = np.broadcast_to(np.eye(2) * 1e-4, (len(pts), 2, 2))
         refine = False
     w = np.ones(len(pts))
-    alpha, r, xm, ym, W = _fit_weighted(pts, w)
+    f = _fit_weighted(pts, w)
     if refine:
-        n = np.array([math.cos(alpha), math.sin(alpha)])
-        w = 1.0 / np.maximum(np.einsum("i,nij,j->n", n, cov, n), 1e-12)
-        alpha, r, xm, ym, W = _fit_weighted(pts, w)
-    J = _jacobians(pts, w, alpha, xm, ym, W)
-    C = np.einsum("nij,njk,nlk->il", J, cov, J)
-    along = pts @ np.array([-math.sin(alpha), math.cos(alpha)])
-    return Line(alpha, r, 0.5 * (C + C.T), len(pts), float(along.min()), float(along.max()))
+        n = np.array([math.cos(f.alpha), math.sin(f.alpha)])
+        w = 1.0 / np.maximum((cov @ n) @ n, 1e-12)
+        f = _fit_weighted(pts, w)
+    along = pts @ np.array([-math.sin(f.alpha), math.cos(f.alpha)])
+    return Line(f.alpha, f.r, _fit_cov(f, w, cov), len(pts), float(along.min()), float(along.max()))
 
 
 def fit_line_cartesian(pts: np.ndarray) -> Line:

@@ -15,7 +15,6 @@ reference point, ``axle_offset_m`` behind it, so the increment is mapped between
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pydantic import Field
@@ -30,44 +29,6 @@ class OdometryConfig(StrictModel):
 
     k_r_m: float = Field(1e-4, gt=0, description="right wheel variance per metre [m^2/m]")
     k_l_m: float = Field(1e-4, gt=0, description="left wheel variance per metre [m^2/m]")
-
-
-@dataclass(frozen=True)
-class AxleMotion:
-    """Jacobians of one odometry step at the axle centre."""
-
-    F_p: np.ndarray  # d(axle pose') / d(axle pose), 3 x 3
-    F_rl: np.ndarray  # d(axle pose') / d(Delta s_r, Delta s_l), 3 x 2
-
-
-def axle_step(axle: np.ndarray, ds_r: float, ds_l: float, track: float) -> np.ndarray:
-    """Axle pose after the wheels roll ``ds_r``, ``ds_l`` [m] (eq. 5.7)."""
-    ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / track
-    phi = axle[2] + 0.5 * dth
-    return np.array(
-        [
-            axle[0] + ds * math.cos(phi),
-            axle[1] + ds * math.sin(phi),
-            wrap_angle(float(axle[2] + dth)),
-        ]
-    )
-
-
-def axle_jacobians(axle: np.ndarray, ds_r: float, ds_l: float, track: float) -> AxleMotion:
-    """F_p and F_rl of eq. 5.9 at the axle centre."""
-    ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / track
-    phi = axle[2] + 0.5 * dth
-    c, s = math.cos(phi), math.sin(phi)
-    k = ds / (2.0 * track)
-    F_p = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
-    F_rl = np.array(
-        [
-            [0.5 * c - k * s, 0.5 * c + k * s],
-            [0.5 * s + k * c, 0.5 * s - k * c],
-            [1.0 / track, -1.0 / track],
-        ]
-    )
-    return AxleMotion(F_p, F_rl)
 
 
 class Odometry:
@@ -118,15 +79,33 @@ def propagate(
     The reference point p and the axle a are related by a = p + d (cos, sin)(theta); the step
     is taken at the axle (eq. 5.7) and mapped back, and the Jacobians follow the chain rule.
     """
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    axle = np.array([pose[0] + offset * c, pose[1] + offset * s, pose[2]])
-    axle2 = axle_step(axle, ds_r, ds_l, track)
-    c2, s2 = math.cos(axle2[2]), math.sin(axle2[2])
-    pose2 = np.array([axle2[0] - offset * c2, axle2[1] - offset * s2, axle2[2]])
-    J = axle_jacobians(axle, ds_r, ds_l, track)
-    A = np.array([[1.0, 0.0, -offset * s], [0.0, 1.0, offset * c], [0.0, 0.0, 1.0]])
-    B = np.array([[1.0, 0.0, offset * s2], [0.0, 1.0, -offset * c2], [0.0, 0.0, 1.0]])
-    F = B @ J.F_p @ A
-    G = B @ J.F_rl
-    Q = G @ np.diag([cfg.k_r_m * abs(ds_r), cfg.k_l_m * abs(ds_l)]) @ G.T
+    th = float(pose[2])
+    c, s = math.cos(th), math.sin(th)
+    ax, ay = pose[0] + offset * c, pose[1] + offset * s
+    ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / track
+    phi = th + 0.5 * dth
+    cp, sp = math.cos(phi), math.sin(phi)
+    th2 = wrap_angle(th + dth)
+    c2, s2 = math.cos(th2), math.sin(th2)
+    pose2 = np.array([ax + ds * cp - offset * c2, ay + ds * sp - offset * s2, th2])
+    # F = B F_p A and G = B F_rl with A = d axle / d pose, F_p and F_rl of eq. 5.9 at the
+    # axle, B = d pose' / d axle'; A, F_p and B are identities but for their third columns.
+    F = np.array(
+        [
+            [1.0, 0.0, -offset * s - ds * sp + offset * s2],
+            [0.0, 1.0, offset * c + ds * cp - offset * c2],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    k = ds / (2.0 * track)
+    g0, g1 = offset * s2 / track, -offset * c2 / track
+    G = np.array(
+        [
+            [0.5 * cp - k * sp + g0, 0.5 * cp + k * sp - g0],
+            [0.5 * sp + k * cp + g1, 0.5 * sp - k * cp - g1],
+            [1.0 / track, -1.0 / track],
+        ]
+    )
+    q = np.array([cfg.k_r_m * abs(ds_r), cfg.k_l_m * abs(ds_l)])
+    Q = (G * q) @ G.T
     return pose2, F, Q

@@ -51,13 +51,14 @@ class RunResult:
     outcomes: list[StepOutcome]  # one per mission step
     collisions: int
     collision_steps: int
-    wall_time_s: float
+    wall_time_s: float  # the whole run, the final batch optimisation and maps included
     complete: bool
     scene_name: str
     seed: int
     odometry_f0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     ekf_f0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     ekf_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    online_wall_time_s: float = math.nan  # the step loop alone (simulator to iSAM2 and logger)
     nis: list[float] = field(default_factory=list)
     f0_found_t: float = math.nan
     f0_est_world: np.ndarray | None = None
@@ -138,6 +139,7 @@ class RunResult:
             "sim_time_s": round(float(self.t[-1]), 4),
             "wall_time_s": round(self.wall_time_s, 3),
             "real_time_factor": round(float(self.t[-1]) / max(self.wall_time_s, 1e-9), 1),
+            "online_wall_time_s": round(self.online_wall_time_s, 3),
             "goals_reached": sum(s.status == "reached" for s in self.goals),
             "goals_total": len(self.goals),
             "steps_done": sum(s.status == "reached" for s in self.outcomes),
@@ -407,6 +409,7 @@ def run(
         k += 1
         bar.update()
     bar.close()
+    online_s = time.perf_counter() - wall0
     n = k + 1
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     graph_res, graph_f0 = None, np.full((n, 3), np.nan)
@@ -428,6 +431,7 @@ def run(
         collisions=sim.collisions,
         collision_steps=collision_steps,
         wall_time_s=time.perf_counter() - wall0,
+        online_wall_time_s=online_s,
         complete=complete,
         scene_name=scene.name,
         seed=cfg.seed,

@@ -99,15 +99,17 @@ class ScanBuffer:
         self.cfg = cfg
         self._xy, self._yaw = np.asarray(sonar_xy, float), np.asarray(sonar_yaw, float)
         self._entries: deque[_Entry] = deque()
+        self._n_points = 0
         self._travelled = 0.0
         self._turned = 0.0
         self._last_pose: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return sum(len(e.pts_odom) for e in self._entries)
+        return self._n_points
 
     def clear(self) -> None:
         self._entries.clear()
+        self._n_points = 0
 
     def add(self, odom_pose: np.ndarray, odom_cov: np.ndarray, ranges: np.ndarray) -> None:
         """Store one reading taken at the odometry pose ``odom_pose``."""
@@ -131,12 +133,13 @@ class ScanBuffer:
                     ranges[idx],
                 )
             )
+            self._n_points += len(pts)
         while self._entries and (
             self._travelled - self._entries[0].travelled > self.cfg.length_m
             or self._turned - self._entries[0].turned > self.cfg.turn_rad
             or len(self) > self.cfg.max_points
         ):
-            self._entries.popleft()
+            self._n_points -= len(self._entries.popleft().pts_odom)
 
     def points(self, odom_pose: np.ndarray, odom_cov: np.ndarray) -> BufferPoints:
         """All buffered points in the current base frame, with covariances that include the

@@ -102,37 +102,41 @@ def ransac(
 
 def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig) -> list[Segment]:
     """Lines in ordered points (N, 2), e.g. by bearing around the robot."""
+    pts = np.asarray(pts, dtype=float)
+    step = np.hypot(*np.diff(pts, axis=0).T)  # step[i]: from point i to point i + 1
     pieces: list[np.ndarray] = []
-    stack = [np.arange(len(pts))]
+    stack = [(0, len(pts))]  # pieces are runs of consecutive points, [lo, hi)
     while stack:
-        idx = stack.pop()
-        if len(idx) < 2:
+        lo, hi = stack.pop()
+        if hi - lo < 2:
             continue
-        a, b = pts[idx[0]], pts[idx[-1]]
+        run = pts[lo:hi]
+        a, b = run[0], run[-1]
         d = b - a
         norm = math.hypot(d[0], d[1])
         if norm < 1e-9:
-            dist = np.hypot(*(pts[idx] - a).T)
+            dist = np.hypot(*(run - a).T)
         else:
-            dist = np.abs((pts[idx] - a) @ np.array([-d[1], d[0]]) / norm)
+            dist = np.abs((run - a) @ np.array([-d[1], d[0]]) / norm)
         k = int(np.argmax(dist))
-        step = np.hypot(*np.diff(pts[idx], axis=0).T)
-        if dist[k] > cfg.split_m and 0 < k < len(idx) - 1:
-            stack.extend([idx[: k + 1], idx[k:]])
-        elif np.any(step > cfg.max_gap_m):
-            cut = int(np.argmax(step)) + 1
-            stack.extend([idx[:cut], idx[cut:]])
+        gaps = step[lo : hi - 1]
+        if dist[k] > cfg.split_m and 0 < k < hi - lo - 1:
+            stack.extend([(lo, lo + k + 1), (lo + k, hi)])
+        elif np.any(gaps > cfg.max_gap_m):
+            cut = lo + int(np.argmax(gaps)) + 1
+            stack.extend([(lo, cut), (cut, hi)])
         else:
-            pieces.append(idx)
-    segments = [Segment(_fit(pts, cov, idx), idx) for idx in pieces if len(idx) >= 2]
+            pieces.append(np.arange(lo, hi))
+    segments = [Segment(_fit(pts, cov, idx), idx) for idx in pieces]
     merged = merge_collinear(pts, cov, segments, cfg)
     return [s for s in merged if _accept(s.line, cfg)]
 
 
 def _mahalanobis2(a: Line, b: Line) -> float:
-    v = np.array([wrap_angle(a.alpha - b.alpha), a.r - b.r])
+    v0, v1 = wrap_angle(a.alpha - b.alpha), a.r - b.r
     S = a.cov + b.cov
-    return float(v @ np.linalg.solve(S, v))
+    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]  # v^T S^-1 v for the 2 x 2 S, in closed form
+    return float((S[1, 1] * v0 * v0 - (S[0, 1] + S[1, 0]) * v0 * v1 + S[0, 0] * v1 * v1) / det)
 
 
 def merge_collinear(

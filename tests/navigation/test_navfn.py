@@ -51,3 +51,22 @@ def test_coastal_route_keeps_the_wall_in_view():
     coastal = _descend(nf, start)
     assert np.max(np.abs(straight[:, 1] - 2.0)) < 0.15
     assert np.min(coastal[:, 1]) < 0.8 and np.hypot(*(coastal[-1] - goal)) < 0.15
+
+
+def test_replanning_with_changed_inputs_changes_the_field():
+    """A plan with the inputs of the last one keeps its field; any change recomputes it (the
+    field must match a fresh planner's in every case)."""
+    nf = NavigationFunction((0.0, 4.0, 0.0, 4.0), 0.1)
+    goal, robot = np.array([3.5, 3.5]), np.array([0.5, 0.5])
+    free = np.zeros(nf.shape, dtype=bool)
+    wall = free.copy()
+    wall[20, 5:40] = True
+    for blocked, cost in ((free, None), (free, None), (wall, None), (wall, np.full(nf.shape, 2.0))):
+        nf.plan(blocked, goal, robot, cost)
+        fresh = NavigationFunction((0.0, 4.0, 0.0, 4.0), 0.1)
+        fresh.plan(blocked, goal, robot, cost)
+        np.testing.assert_array_equal(nf.cost, fresh.cost)
+    nf.plan(wall, np.array([0.5, 3.5]), robot)
+    fresh = NavigationFunction((0.0, 4.0, 0.0, 4.0), 0.1)
+    fresh.plan(wall, np.array([0.5, 3.5]), robot)
+    np.testing.assert_array_equal(nf.cost, fresh.cost)

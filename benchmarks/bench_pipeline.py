@@ -1,0 +1,164 @@
+"""The whole pipeline's speed, `.rrd` size, and how time and memory scale with mission length.
+
+* Real-time factor of the default mission (seed 0, dt = 0.05 s, one core): simulated time over
+  the wall time of the step loop (simulator, navigator, odometry, line extraction, EKF, grid,
+  iSAM2, logger), without and with the `.rrd`; the whole run (with the final batch
+  optimisation, the map rebuilt from its poses and the map-quality evaluation) beside it.
+  Targets: >= 100x without the `.rrd`, >= 50x with it.
+* `.rrd` size per simulated minute with the default logging. Target: <= 2 MB/min.
+* Scaling: the tour driven 1, 2 and 4 times in a row (one bootstrap), each in a fresh process:
+  wall time per simulated second should stay within 10 % of the single tour's, and the peak
+  RSS flat; then a one-hour mission (15 tours) without `.rrd`, whose peak RSS must stay under
+  400 MB.
+"""
+
+from __future__ import annotations
+
+import os
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _machine import machine_line
+
+from sim.scene import resolve_scene_path
+from slam import pipeline
+from slam.config import RunConfig
+from slam.logger import RerunLogger
+
+TARGET_RTF, TARGET_RTF_RRD, TARGET_MB_PER_MIN, TARGET_RSS_MB = 100.0, 50.0, 2.0, 400.0
+LAPS = (1, 2, 4)
+HOUR_LAPS = 15  # 15 tours of ~238 s: just under an hour simulated
+
+
+def _ok(good: bool) -> str:
+    return "ok" if good else "MISSED"
+
+
+def real_time(repeats: int = 3) -> None:
+    cfg = RunConfig()
+    prepared = pipeline.prepare(cfg)
+    online, whole = [], []
+    for _ in range(repeats):
+        r = pipeline.run(cfg, prepared=prepared)
+        online.append(r.t[-1] / r.online_wall_time_s)
+        whole.append(r.t[-1] / r.wall_time_s)
+    sim_s = float(r.t[-1])
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "run.rrd"
+        logged = pipeline.run(cfg, RerunLogger(path, cfg.log.path_every_steps), prepared=prepared)
+        mb_per_min = path.stat().st_size / 1e6 / (sim_s / 60.0)
+    rtf, rtf_rrd = max(online), logged.t[-1] / logged.online_wall_time_s
+    print(f"default mission: {sim_s:.1f} s simulated, {len(r.t)} steps; best of {repeats}")
+    print(
+        f"step loop without .rrd: {rtf:.1f}x real time ({1e3 * sim_s / rtf / len(r.t):.2f} ms/step)"
+        f", target >= {TARGET_RTF:.0f}x: {_ok(rtf >= TARGET_RTF)}"
+    )
+    print(
+        f"step loop with .rrd: {rtf_rrd:.1f}x real time, target >= {TARGET_RTF_RRD:.0f}x: "
+        f"{_ok(rtf_rrd >= TARGET_RTF_RRD)}"
+    )
+    print(
+        f"whole run (+ batch LM, map from graph poses, map evaluation): {max(whole):.1f}x without "
+        f".rrd, {logged.t[-1] / logged.wall_time_s:.1f}x with"
+    )
+    print(
+        f".rrd: {path.stat().st_size / 1e6:.2f} MB for {sim_s / 60:.2f} simulated min = "
+        f"{mb_per_min:.2f} MB/min, target <= {TARGET_MB_PER_MIN}: "
+        f"{_ok(mb_per_min <= TARGET_MB_PER_MIN)}"
+    )
+
+
+def _scene_with_laps(folder: Path) -> Path:
+    """The advRob scene with missions ``laps_N``: the tour's steps N times after one bootstrap."""
+    data = yaml.safe_load(resolve_scene_path("advrob").read_text(encoding="utf-8"))
+    tour = next(m for m in data["missions"] if m["name"] == "tour")
+    for n in (*LAPS, HOUR_LAPS):
+        data["missions"].append({**tour, "name": f"laps_{n}", "steps": tour["steps"] * n})
+    path = folder / "advrob_laps.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def child(scene: str, laps: int) -> None:
+    """One mission of ``laps`` tours in this process; prints its figures as JSON."""
+    cfg = RunConfig(scene=scene, mission=f"laps_{laps}", duration_s=400.0 * laps)
+    r = pipeline.run(cfg)
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    goals = sum(s.status == "reached" for s in r.goals)
+    print(
+        json.dumps(
+            {
+                "laps": laps,
+                "sim_s": float(r.t[-1]),
+                "online_s": r.online_wall_time_s,
+                "whole_s": r.wall_time_s,
+                "rss_mb": rss_mb,
+                "goals": f"{goals}/{len(r.goals)}",
+                "collisions": r.collisions,
+            }
+        )
+    )
+
+
+def _run_child(scene: Path, laps: int) -> dict:
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(scene), str(laps)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res["process_s"] = time.perf_counter() - t0
+    return res
+
+
+def scaling() -> None:
+    with tempfile.TemporaryDirectory() as d:
+        scene = _scene_with_laps(Path(d))
+        rows = [_run_child(scene, n) for n in (*LAPS, HOUR_LAPS)]
+    base = rows[0]["online_s"] / rows[0]["sim_s"]
+    base_whole = rows[0]["whole_s"] / rows[0]["sim_s"]
+    print(
+        "laps | simulated s | step loop s | per sim s vs 1 lap | whole run s | per sim s vs "
+        "1 lap | peak RSS MB | goals | collisions"
+    )
+    for r in rows:
+        print(
+            f"{r['laps']:>4} | {r['sim_s']:>11.1f} | {r['online_s']:>11.2f} | "
+            f"{r['online_s'] / r['sim_s'] / base:>18.3f} | {r['whole_s']:>11.2f} | "
+            f"{r['whole_s'] / r['sim_s'] / base_whole:>18.3f} | {r['rss_mb']:>11.0f} | "
+            f"{r['goals']:>5} | {r['collisions']}"
+        )
+    linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in rows)
+    hour = rows[-1]
+    print(
+        f"step loop linear in mission length within 10 %: {_ok(linear)}; one-hour mission "
+        f"({hour['sim_s']:.0f} s) peak RSS {hour['rss_mb']:.0f} MB, target < {TARGET_RSS_MB:.0f}: "
+        f"{_ok(hour['rss_mb'] < TARGET_RSS_MB)}"
+    )
+
+
+def main() -> None:
+    print(machine_line())
+    real_time()
+    scaling()
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        child(sys.argv[2], int(sys.argv[3]))
+    else:
+        main()
