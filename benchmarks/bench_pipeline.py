@@ -58,7 +58,8 @@ def real_time(repeats: int = 3) -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "run.rrd"
         logged = pipeline.run(cfg, RerunLogger(path, cfg.log.path_every_steps), prepared=prepared)
-        mb_per_min = path.stat().st_size / 1e6 / (sim_s / 60.0)
+        rrd_mb = path.stat().st_size / 1e6
+    mb_per_min = rrd_mb / (sim_s / 60.0)
     rtf, rtf_rrd = max(online), logged.t[-1] / logged.online_wall_time_s
     print(f"default mission: {sim_s:.1f} s simulated, {len(r.t)} steps; best of {repeats}")
     print(
@@ -74,7 +75,7 @@ def real_time(repeats: int = 3) -> None:
         f".rrd, {logged.t[-1] / logged.wall_time_s:.1f}x with"
     )
     print(
-        f".rrd: {path.stat().st_size / 1e6:.2f} MB for {sim_s / 60:.2f} simulated min = "
+        f".rrd: {rrd_mb:.2f} MB for {sim_s / 60:.2f} simulated min = "
         f"{mb_per_min:.2f} MB/min, target <= {TARGET_MB_PER_MIN}: "
         f"{_ok(mb_per_min <= TARGET_MB_PER_MIN)}"
     )

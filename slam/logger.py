@@ -41,6 +41,7 @@ from sim.compiled import CompiledScene
 from sim.robot import RobotSpec
 
 _PATH_CHUNK_POINTS = 200
+_COLUMN_FLUSH_STEPS = 200  # per-step data is sent in columns of this many steps
 _COL_SOLID = (200, 200, 200)
 _COL_SEEN_ONLY = (110, 190, 110)
 _COL_UNSEEN = (90, 90, 90)
@@ -85,6 +86,115 @@ class _PathLog:
         if len(self._pts) >= _PATH_CHUNK_POINTS:
             self._chunk += 1
             self._pts = self._pts[-1:]  # keep the path continuous across chunks
+
+
+class _StepColumns:
+    """The per-step data of one run, kept in memory and sent with ``send_columns`` every
+    ``_COLUMN_FLUSH_STEPS`` steps and at the end: the recording holds the same rows as one
+    ``log`` per step would give, for a small fraction of the cost."""
+
+    def __init__(self, rec, rr):
+        self._rec, self._rr = rec, rr
+        self._clear()
+
+    def _clear(self) -> None:
+        self.k: list[int] = []
+        self.t: list[float] = []
+        self.pose: list[np.ndarray] = []
+        self.hit: list[np.ndarray] = []  # (S,) bool per step
+        self.hits: list[np.ndarray] = []  # (M_k, 2) echo points per step
+        self.wheel: list[np.ndarray] = []
+        self.goal: list[tuple[int, float, float]] = []  # (step, time, distance), finite only
+        self.error: list[tuple[int, float, float, float, float]] = []  # step, t, err, bound, nees
+        self.estimate: list[tuple[np.ndarray, np.ndarray]] = []  # EKF pose and its ellipse
+
+    def add(self, k, t, pose, hit, hits, wheel, goal_distance) -> None:
+        self.k.append(k)
+        self.t.append(t)
+        self.pose.append(np.asarray(pose, dtype=float)[:3])
+        self.hit.append(hit)
+        self.hits.append(hits)
+        self.wheel.append(np.asarray(wheel, dtype=float))
+        if math.isfinite(goal_distance):
+            self.goal.append((k, t, goal_distance))
+        if len(self.k) >= _COLUMN_FLUSH_STEPS:
+            self.flush()
+
+    def flush(self) -> None:
+        rr, rec = self._rr, self._rec
+        if self.k:
+            n = len(self.k)
+            idx = _time_columns(rr, self.k, self.t)
+            pose = np.array(self.pose)
+            half = 0.5 * pose[:, 2]
+            rec.send_columns(
+                "world/F0/truth/robot",
+                indexes=idx,
+                columns=rr.Transform3D.columns(
+                    translation=np.column_stack([pose[:, :2], np.zeros(n)]),
+                    quaternion=np.column_stack(
+                        [np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)]
+                    ),
+                ),
+            )
+            hit = np.array(self.hit)
+            colours = np.where(hit.reshape(-1, 1), _COL_HIT, _COL_NO_ECHO).astype(np.uint8)
+            rec.send_columns(
+                "world/F0/truth/robot/sonar/cones",
+                indexes=idx,
+                columns=rr.LineStrips2D.columns(colors=colours).partition([hit.shape[1]] * n),
+            )
+            rec.send_columns(
+                "world/F0/truth/robot/sonar/hits",
+                indexes=idx,
+                columns=rr.Points2D.columns(positions=np.concatenate(self.hits)).partition(
+                    [len(h) for h in self.hits]
+                ),
+            )
+            wheel = np.array(self.wheel)
+            rec.send_columns(
+                "metrics/wheel_cmd",
+                indexes=idx,
+                columns=rr.Scalars.columns(scalars=wheel.ravel()).partition([wheel.shape[1]] * n),
+            )
+        if self.goal:
+            k, t, d = zip(*self.goal, strict=True)
+            rec.send_columns(
+                "metrics/goal_distance",
+                indexes=_time_columns(rr, k, t),
+                columns=rr.Scalars.columns(scalars=np.array(d)),
+            )
+        if self.error:
+            k, t, err, bound, nees = (np.array(c) for c in zip(*self.error, strict=True))
+            idx = _time_columns(rr, k, t)
+            rec.send_columns(
+                "metrics/position_error",
+                indexes=idx,
+                columns=rr.Scalars.columns(scalars=np.column_stack([err, bound]).ravel()).partition(
+                    [2] * len(k)
+                ),
+            )
+            rec.send_columns("metrics/nees", indexes=idx, columns=rr.Scalars.columns(scalars=nees))
+            pose = np.array([p for p, _ in self.estimate])
+            heading = 0.4 * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+            rec.send_columns(
+                "world/F0/ekf/pose",
+                indexes=idx,
+                columns=rr.Arrows2D.columns(origins=pose[:, :2], vectors=heading),
+            )
+            rec.send_columns(
+                "world/F0/ekf/ellipse",
+                indexes=idx,
+                columns=rr.LineStrips2D.columns(strips=[e for _, e in self.estimate]),
+            )
+        self._clear()
+
+
+def _time_columns(rr, k, t) -> list:
+    return [
+        rr.TimeColumn("step", sequence=np.asarray(k, dtype=np.int64)),
+        rr.TimeColumn("sim_time", duration=np.asarray(t, dtype=float)),
+    ]
 
 
 class NullLogger:
@@ -142,6 +252,8 @@ class RerunLogger:
         self._path_every = path_every_steps
         self._paths: dict[str, _PathLog] = {}
         self._k = 0
+        self._step_k, self._step_t = 0, 0.0
+        self._columns = _StepColumns(self._rec, rr)
         self._map_size = -1
         self._grid_placed = False
 
@@ -247,6 +359,20 @@ class RerunLogger:
             rr.LineStrips2D(_cone_strips(robot, sonar_range_m), radii=0.004),
             static=True,
         )
+        # Styles of the entities whose data is sent in columns.
+        rec.log(
+            "world/F0/truth/robot/sonar/hits",
+            rr.Points2D.from_fields(colors=_COL_HIT, radii=0.03),
+            static=True,
+        )
+        rec.log(
+            "world/F0/ekf/pose", rr.Arrows2D.from_fields(colors=_COL_EKF, radii=0.02), static=True
+        )
+        rec.log(
+            "world/F0/ekf/ellipse",
+            rr.LineStrips2D.from_fields(colors=_COL_EKF, radii=0.008),
+            static=True,
+        )
         self._sonar_xy = robot.sonar_xy
         self._sonar_dir = np.column_stack([np.cos(robot.sonar_yaw), np.sin(robot.sonar_yaw)])
         rec.log("metrics/wheel_cmd", rr.SeriesLines(names=["left", "right"]), static=True)
@@ -265,26 +391,16 @@ class RerunLogger:
         """Everything logged from now on belongs to control step ``k`` at ``t`` [s]."""
         self._rec.set_time("step", sequence=k)
         self._rec.set_time("sim_time", duration=t)
+        self._step_k, self._step_t = k, t
 
     def step(self, pose_f0, ranges, wheel_cmd, goal_distance) -> None:
         """The true pose in F0, the sonar ranges (S,) [m] and the wheel request [rad/s]."""
-        rr, rec = self._rr, self._rec
         self._k += 1
-        rec.log(
-            "world/F0/truth/robot",
-            rr.Transform3D(
-                translation=[pose_f0[0], pose_f0[1], 0.0],
-                rotation_axis_angle=rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(pose_f0[2])),
-            ),
-        )
         hit = np.isfinite(ranges)
-        colours = np.where(hit[:, None], _COL_HIT, _COL_NO_ECHO).astype(np.uint8)
-        rec.log("world/F0/truth/robot/sonar/cones", rr.LineStrips2D.from_fields(colors=colours))
         pts = self._sonar_xy[hit] + ranges[hit, None] * self._sonar_dir[hit]
-        rec.log("world/F0/truth/robot/sonar/hits", rr.Points2D(pts, colors=_COL_HIT, radii=0.03))
-        rec.log("metrics/wheel_cmd", rr.Scalars(np.asarray(wheel_cmd, dtype=float)))
-        if math.isfinite(goal_distance):
-            rec.log("metrics/goal_distance", rr.Scalars(goal_distance))
+        self._columns.add(
+            self._step_k, self._step_t, pose_f0, hit, pts, wheel_cmd, float(goal_distance)
+        )
         self._path("world/F0/truth/path", _COL_TRUTH).add(pose_f0)
 
     def _path(self, entity: str, colour) -> _PathLog:
@@ -294,27 +410,18 @@ class RerunLogger:
 
     def estimate(self, pose_f0, cov_f0, true_f0, odom_f0) -> None:
         """The EKF pose with its 2-sigma ellipse, the error against the truth, dead reckoning."""
-        rr, rec = self._rr, self._rec
         self._path("world/F0/ekf/path", _COL_EKF).add(pose_f0)
         self._path("world/F0/odometry/path", _COL_ODOM).add(odom_f0)
         if self._k % 5 == 0:
-            heading = 0.4 * np.array([math.cos(pose_f0[2]), math.sin(pose_f0[2])])
-            rec.log(
-                "world/F0/ekf/pose",
-                rr.Arrows2D(origins=[pose_f0[:2]], vectors=[heading], colors=_COL_EKF, radii=0.02),
-            )
-            rec.log(
-                "world/F0/ekf/ellipse",
-                rr.LineStrips2D(
-                    [_ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0)], colors=_COL_EKF, radii=0.008
-                ),
+            self._columns.estimate.append(
+                (np.asarray(pose_f0[:3], dtype=float), _ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0))
             )
             err = float(np.hypot(*(pose_f0[:2] - true_f0[:2])))
             bound = 2.0 * math.sqrt(max(float(np.trace(cov_f0[:2, :2])), 0.0))
-            rec.log("metrics/position_error", rr.Scalars([err, bound]))
             e = np.asarray(pose_f0, dtype=float) - true_f0
             e[2] = math.remainder(e[2], 2 * math.pi)
-            rec.log("metrics/nees", rr.Scalars(float(e @ np.linalg.solve(cov_f0, e))))
+            nees = float(e @ np.linalg.solve(cov_f0, e))
+            self._columns.error.append((self._step_k, self._step_t, err, bound, nees))
 
     def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None:
         """At a line extraction: the buffer points and the walls (in F0 by the estimate), and
@@ -398,6 +505,7 @@ class RerunLogger:
         self._rec.log("log", self._rr.TextLog(text, level=level))
 
     def close(self) -> None:
+        self._columns.flush()
         for path in self._paths.values():
             path.flush()
         self._rec.flush()
