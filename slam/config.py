@@ -8,13 +8,14 @@ file and the field.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import Field, ValidationError
 
 from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
+from sim.coppelia import CoppeliaConfig
 from sim.robot import RobotSpec
 from sim.scene import SceneError, format_validation_error, read_yaml
 from sim.simulator import DriveConfig, SimConfig
@@ -70,6 +71,12 @@ class RunConfig(StrictModel):
     seed: int = Field(0, ge=0, description="root seed of every random draw of the run")
     duration_s: float = Field(600.0, gt=0, description="longest simulated time [s]")
     mission: str | None = Field(None, description="mission of the scene (default: its first)")
+    backend: Literal["builtin", "coppeliasim"] = Field(
+        "builtin",
+        description="the robot: the built-in simulator on the scene file, or a running "
+        "CoppeliaSim with the practical's scene (ZeroMQ remote API, see coppelia)",
+    )
+    coppelia: CoppeliaConfig = CoppeliaConfig()
     robot: RobotSpec = RobotSpec()
     sim: SimConfig = Field(default_factory=_default_sim)
     controller: PostureConfig = Field(default_factory=_default_controller)

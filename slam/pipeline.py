@@ -25,7 +25,9 @@ from tqdm import tqdm
 
 from navigation.navigator import Doorway, Navigator, StepOutcome, Task
 from sim import geometry as geo
+from sim.backend import Backend
 from sim.compiled import CompiledScene, compile_scene
+from sim.coppelia import CoppeliaBackend, CoppeliaError
 from sim.mission import ApproachWallStep, DoorStep, GoalStep, ScanStep, TurnStep
 from sim.scene import load_scene, resolve_scene_path
 from sim.simulator import Simulator
@@ -72,6 +74,8 @@ class RunResult:
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     interrupted: bool = False  # stopped by a signal before the mission ended
+    backend: str = "builtin"
+    backend_error: str | None = None  # the robot failed mid-run (CoppeliaSim gone)
 
     @property
     def steps(self) -> int:
@@ -133,6 +137,8 @@ class RunResult:
         return {
             "complete": self.complete,
             "interrupted": self.interrupted,
+            "backend": self.backend,
+            "backend_error": self.backend_error,
             "scene": self.scene_name,
             "seed": self.seed,
             "steps": self.steps,
@@ -193,6 +199,17 @@ def prepare(cfg: RunConfig) -> Prepared:
         mission_tasks(scene, list(mission.bootstrap), cfg),
         scene.start_pose,
     )
+
+
+def make_backend(cfg: RunConfig, prepared: Prepared) -> Backend:
+    """The robot ``cfg.backend`` names: the built-in simulator (its random stream seeded
+    from ``cfg.seed``) or a CoppeliaSim, connected and checked here (raises CoppeliaError)."""
+    if cfg.backend == "coppeliasim":
+        robot = CoppeliaBackend(cfg.coppelia, cfg.robot, prepared.scene, cfg.sim.dt_s)
+        robot.connect()
+        return robot
+    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
+    return Simulator(prepared.scene, cfg.robot, cfg.sim, rng, start_pose=prepared.start_world)
 
 
 def _odom_extent(scene: CompiledScene) -> tuple[float, float, float, float]:
@@ -269,15 +286,16 @@ def run(
     progress: bool = False,
     prepared: Prepared | None = None,
     stop=None,
+    backend: Backend | None = None,
 ) -> RunResult:
-    """Simulate ``cfg``'s mission; log to ``logger`` (default: nothing). ``stop``: a callable
+    """Run ``cfg``'s mission; log to ``logger`` (default: nothing). ``stop``: a callable
     polled after every control step; when it returns true the run ends there (interrupted)
-    and everything up to that step is returned as usual."""
+    and everything up to that step is returned as usual. ``backend``: the robot (default:
+    ``make_backend(cfg, prepared)``); it is closed at the end if it has a ``close()``."""
     logger = logger or NullLogger()
     prepared = prepared or prepare(cfg)
     scene = prepared.scene
-    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
-    sim = Simulator(scene, cfg.robot, cfg.sim, rng, start_pose=prepared.start_world)
+    sim = backend or make_backend(cfg, prepared)
     world_to_f0 = geo.inverse(scene.f0_pose)
     source = cfg.localisation.pose_source
     start_f0 = None if prepared.bootstrap else geo.compose(world_to_f0, prepared.start_world)
@@ -324,6 +342,7 @@ def run(
     bar = tqdm(total=n_max, disable=None if progress else True, unit="step", leave=False)
     k = 0
     complete, interrupted = True, False
+    backend_error: str | None = None
     while True:
         logger.set_time(k, frame.t)
         if frame.collided:
@@ -405,11 +424,18 @@ def run(
             break
         if done or k == n_max:
             break
-        frame = sim.step(command.wheels)
+        try:
+            frame = sim.step(command.wheels)
+        except CoppeliaError as e:  # the robot is gone: keep what was done
+            logger.event(f"t={frame.t:.2f} s: {e}", "ERROR")
+            backend_error, complete = str(e), False
+            break
         k += 1
         bar.update()
     bar.close()
     online_s = time.perf_counter() - wall0
+    if hasattr(sim, "close"):
+        sim.close()
     n = k + 1
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     graph_res, graph_f0 = None, np.full((n, 3), np.nan)
@@ -451,6 +477,8 @@ def run(
         ranges=ranges[:n],
         door_fixes=door_fixes,
         interrupted=interrupted,
+        backend=cfg.backend,
+        backend_error=backend_error,
     )
 
 

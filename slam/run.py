@@ -21,8 +21,9 @@ import sys
 from pathlib import Path
 
 from sim.cli import OneLineParser, StopOnSignal, fail
+from sim.coppelia import CoppeliaError
 from sim.scene import SceneError
-from slam.config import ConfigError, load_config
+from slam.config import ConfigError, load_config, parse_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,6 +59,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="write into --out even if it exists (files of the same name are replaced)",
     )
     p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
+    p.add_argument(
+        "--backend",
+        choices=("builtin", "coppeliasim"),
+        help="the robot: the built-in simulator (default) or a running CoppeliaSim with "
+        "advRob.ttt open (ZeroMQ remote API; needs the 'coppelia' extra)",
+    )
+    p.add_argument("--host", help="CoppeliaSim host (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="CoppeliaSim ZeroMQ remote API port (default 23000)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     return p
 
@@ -74,12 +83,17 @@ def _out_dir(args) -> Path:
     return out
 
 
-def _make_out_dir(out: Path, force: bool) -> None:
+def _check_out_dir(out: Path, force: bool) -> None:
+    """Refuse an output path that is a file, or an existing folder without ``--force``."""
     if out.exists():
         if not out.is_dir():
             raise SceneError(f"--out {out}: exists and is not a folder")
         if not force:
             raise SceneError(f"--out {out}: folder exists; pass --force to write into it")
+
+
+def _make_out_dir(out: Path, force: bool) -> None:
+    _check_out_dir(out, force)
     try:
         out.mkdir(parents=True, exist_ok=force)
     except OSError as e:
@@ -106,17 +120,26 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "duration_s": args.duration,
         "mission": args.mission,
+        "backend": args.backend,
     }
+    coppelia = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
     try:
         cfg = load_config(args.config, overrides)
         if args.no_rrd:
             cfg = cfg.model_copy(update={"log": cfg.log.model_copy(update={"rrd": False})})
+        if coppelia:
+            cfg = parse_config(
+                {**cfg.model_dump(), "coppelia": {**cfg.coppelia.model_dump(), **coppelia}},
+                "command line",
+            )
         from slam import pipeline  # heavy imports only once the input is known to be good
 
         prepared = pipeline.prepare(cfg)  # refuse a bad scene or mission before writing
         out = _out_dir(args)
+        _check_out_dir(out, args.force)  # before CoppeliaSim is started
+        backend = pipeline.make_backend(cfg, prepared)  # connects to CoppeliaSim if asked
         _make_out_dir(out, args.force)
-    except (SceneError, ConfigError) as e:
+    except (SceneError, ConfigError, CoppeliaError) as e:
         return fail(str(e))
 
     from slam.logger import NullLogger, RerunLogger
@@ -125,10 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with StopOnSignal() as stop:
             result = pipeline.run(
-                cfg, logger, progress=not args.quiet, prepared=prepared, stop=stop
+                cfg, logger, progress=not args.quiet, prepared=prepared, stop=stop, backend=backend
             )
             pipeline.write_outputs(result, cfg, out)
-    except (SceneError, ConfigError) as e:
+    except (SceneError, ConfigError, CoppeliaError) as e:
         return fail(str(e))
     except KeyboardInterrupt:
         print(
@@ -143,6 +166,13 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 128 + stop.signum
+    if result.backend_error is not None:
+        print(
+            f"{out}: {result.backend_error}; what was done is written "
+            "(metrics.json: complete false)",
+            file=sys.stderr,
+        )
+        return 1
     if args.out is None:
         _link_latest(out)
     if not args.quiet:
