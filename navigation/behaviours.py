@@ -69,6 +69,7 @@ class WallFollow:
         sonar_xy: np.ndarray,
         speed: float = 0.25,
         stop_at_corner: bool = False,
+        confirm_steps: int = 1,
     ):
         if side not in ("left", "right"):
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
@@ -87,6 +88,8 @@ class WallFollow:
         self._had_wall = False
         self._state = "follow"
         self.corners: list[str] = []
+        self._concave = Confirm(confirm_steps)  # a front echo that close, confirmed
+        self._lost = Confirm(confirm_steps)  # both side echoes gone, confirmed
 
     def wall_estimate(self, ranges: np.ndarray) -> tuple[float, float] | None:
         """(distance of the robot's side to the wall [m], wall angle vs heading [rad])."""
@@ -108,7 +111,8 @@ class WallFollow:
             )
         front = float(np.min(ranges[list(FRONT)]))
         estimate = self.wall_estimate(ranges)
-        if front < self.d_set + 0.05:
+        lost = self._lost(estimate is None)
+        if self._concave(front < self.d_set + 0.05):
             if self._state != "concave":
                 self.corners.append("concave")
                 events.append(("corner", f"concave corner on the {self.side}"))
@@ -116,6 +120,8 @@ class WallFollow:
                 if self.stop_at_corner:
                     return Output(0.0, 0.0, True, events)
             return Output(0.0, -self.s * 0.6, False, events)
+        if estimate is None and self._had_wall and self._state == "follow" and not lost:
+            return self._last_follow  # the side echoes are gone, not yet for long: carry on
         if estimate is None:
             if self._had_wall and self._state == "follow":
                 self.corners.append("convex")
@@ -132,7 +138,8 @@ class WallFollow:
         # Steer to cancel the distance error and the relative angle of the wall.
         omega = self.s * (2.0 * (dist - self.d_set) + 1.5 * angle)
         omega = float(np.clip(omega, -1.0, 1.0))
-        return Output(self.speed * (1.0 - min(0.6, abs(angle))), omega, False, events)
+        self._last_follow = Output(self.speed * (1.0 - min(0.6, abs(angle))), omega, False)
+        return Output(self._last_follow.v, omega, False, events)
 
 
 class DoorPass:
@@ -234,16 +241,30 @@ class DoorPass:
         return xy, cov
 
 
-class ApproachWall:
-    """Drive straight ahead at ``speed`` until a front sonar reads less than ``distance_m``."""
+class Confirm:
+    """True once a condition has held ``n`` calls in a row (a sonar trigger that one false
+    echo or one lost echo cannot fire)."""
 
-    def __init__(self, distance_m: float, speed: float = 0.25):
+    def __init__(self, n: int = 1):
+        self.n, self.count = n, 0
+
+    def __call__(self, condition: bool) -> bool:
+        self.count = self.count + 1 if condition else 0
+        return self.count >= self.n
+
+
+class ApproachWall:
+    """Drive straight ahead at ``speed`` until a front sonar reads less than ``distance_m``
+    (``confirm_steps`` periods in a row)."""
+
+    def __init__(self, distance_m: float, speed: float = 0.25, confirm_steps: int = 1):
         self.distance = distance_m
         self.speed = speed
+        self._near = Confirm(confirm_steps)
 
     def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> Output:
         front = float(np.min(ranges[list(FRONT)]))
-        if front < self.distance:
+        if self._near(front < self.distance):
             return Output(0.0, 0.0, True, [("wall_reached", f"wall ahead at {front:.2f} m")])
         # Slow down over the last 0.3 m.
         v = (

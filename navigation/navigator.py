@@ -52,6 +52,13 @@ class NavigationConfig(StrictModel):
     door_speed_m_s: float = Field(0.25, gt=0)
     door_timeout_s: float = Field(90.0, gt=0)
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
+    confirm_steps: int = Field(
+        1,
+        ge=1,
+        le=20,
+        description="a behaviour's sonar trigger (wall ahead, corner) must hold this many "
+        "periods in a row (against false echoes)",
+    )
 
 
 @dataclass(frozen=True)
@@ -223,7 +230,9 @@ class Navigator:
         elif task.kind in ("scan", "turn"):
             self._behaviour = ScanTurn(task.scan_rad)
         elif task.kind == "approach":
-            self._behaviour = ApproachWall(task.approach_m, self.cfg.wall_follow_speed_m_s)
+            self._behaviour = ApproachWall(
+                task.approach_m, self.cfg.wall_follow_speed_m_s, self.cfg.confirm_steps
+            )
         elif task.kind == "wall_follow":
             side, dist, length, until_corner = task.wall
             self._behaviour = WallFollow(
@@ -233,6 +242,7 @@ class Navigator:
                 self.robot.sonar_xy,
                 self.cfg.wall_follow_speed_m_s,
                 stop_at_corner=until_corner,
+                confirm_steps=self.cfg.confirm_steps,
             )
         events.append(
             Event(

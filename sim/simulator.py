@@ -26,6 +26,7 @@ from pydantic import Field
 from sim import geometry as geo
 from sim.backend import SensorFrame
 from sim.compiled import CompiledScene, SegmentGrid
+from sim.faults import FaultConfig, corrupt_ranges, encoder_offsets, kidnapped_pose, slip_factors
 from sim.robot import RobotSpec
 from sim.sonar import SonarConfig, SonarModel
 from sim.strict import StrictModel
@@ -55,6 +56,7 @@ class SimConfig(StrictModel):
     dt_s: float = Field(0.05, gt=0, le=1.0)
     drive: DriveConfig = DriveConfig()
     sonar: SonarConfig = SonarConfig()
+    faults: FaultConfig = FaultConfig()
 
 
 class Simulator:
@@ -101,6 +103,8 @@ class Simulator:
         self._queue = deque([np.zeros(2)] * self.cfg.drive.latency_steps)
         self.collisions = 0  # number of contact events (entries into contact)
         self._in_contact = False
+        self.fault_events: list[tuple[float, str]] = []  # (t, text), for the run's log
+        self._kidnaps_done = 0
         return self._frame(False, ())
 
     @property
@@ -133,13 +137,34 @@ class Simulator:
         self.wheel_speed = target
         self.wheel_angles = self.wheel_angles + dphi
         self.pose = new_pose
+        self._kidnap()
         return self._frame(False, ())
+
+    def _kidnap(self) -> None:
+        """Carry the robot away if a kidnapping is due (the wheels do not turn)."""
+        kidnaps = self.cfg.faults.kidnaps
+        while self._kidnaps_done < len(kidnaps) and kidnaps[self._kidnaps_done].t_s <= self.t:
+            k = kidnaps[self._kidnaps_done]
+            self._kidnaps_done += 1
+            before = self.pose
+            self.pose = kidnapped_pose(
+                before,
+                k,
+                lambda p: not self.scene.footprint_contacts(p, self.robot, inside_check=True),
+            )
+            moved = float(np.hypot(*(self.pose[:2] - before[:2])))
+            self.fault_events.append(
+                (self.t, f"fault: robot kidnapped {moved:.2f} m and {k.turn_deg:g} deg")
+            )
 
     # ---------------------------------------------------------------------------------------
     def _move(self, dphi: np.ndarray) -> np.ndarray:
         """Pose after the wheels turn by ``dphi`` [rad], with slip and systematic errors."""
         ds_l = self._r_true[0] * dphi[0]
         ds_r = self._r_true[1] * dphi[1]
+        if self.cfg.faults.slip_bursts:
+            f_l, f_r = slip_factors(self.cfg.faults, self.t)
+            ds_l, ds_r = ds_l * f_l, ds_r * f_r
         k = self.cfg.drive.slip_sigma_m_per_sqrt_m
         if k > 0.0:
             z = self.rng.standard_normal(2)
@@ -189,9 +214,15 @@ class Simulator:
         xy, yaw = self.sensor_poses()
         exact = self.sonar.exact(xy, yaw, base_xy=self.pose)
         ranges = self.sonar.add_noise(exact, self.rng)
+        faults = self.cfg.faults
+        if faults.sensor:
+            ranges = corrupt_ranges(ranges, faults, self.cfg.sonar.range_min_m, self.rng)
+        angles = self.wheel_angles
+        if faults.encoder_glitches:
+            angles = angles + encoder_offsets(faults, self.t)
         return SensorFrame(
             t=self.t,
-            wheel_angles=self._encoder(self.wheel_angles),
+            wheel_angles=self._encoder(angles),
             sonar_ranges=ranges,
             true_pose=self.pose.copy(),
             collided=collided,

@@ -77,6 +77,12 @@ class RunConfig(StrictModel):
         "CoppeliaSim with the practical's scene (ZeroMQ remote API, see coppelia)",
     )
     coppelia: CoppeliaConfig = CoppeliaConfig()
+    sonar_filter: Literal["none", "confirmed"] = Field(
+        "none",
+        description="report only echoes that another of the sonar's last 4 readings confirms "
+        "within 10 cm, before the localiser, navigator and grid see them (against false "
+        "echoes and lost echoes; see slam/sonarfilter.py)",
+    )
     robot: RobotSpec = RobotSpec()
     sim: SimConfig = Field(default_factory=_default_sim)
     controller: PostureConfig = Field(default_factory=_default_controller)

@@ -95,6 +95,15 @@ class LocalizerConfig(StrictModel):
         "mission's doorways are known in F0)",
     )
     door_fix_gate: float = Field(13.82, gt=0, description="chi-square gate, 2 dof (99.9 %)")
+    divergence_extractions: int = Field(
+        3,
+        ge=1,
+        description="divergence (NIS test): this many extractions in a row whose long lines all "
+        "fail both the wall gate and the heading gate",
+    )
+    relocalise_sigma_deg: float = Field(
+        25.0, gt=0, description="heading std after a door fix that failed the gate"
+    )
 
 
 @dataclass
@@ -139,6 +148,9 @@ class Localizer:
         self.f0_from_odom: np.ndarray | None = None  # pose of the odometry frame in F0
         self._k = 0
         self._new_since_extract = 0
+        self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
+        self.divergences = 0
+        self.lost = False  # a divergence was detected and nothing has fitted since
         if start_f0 is not None:
             cov = np.diag(
                 [cfg.start_sigma_m**2, cfg.start_sigma_m**2, math.radians(cfg.start_sigma_deg) ** 2]
@@ -222,21 +234,55 @@ class Localizer:
         rest = [line for i, line in enumerate(lines) if i not in matched]
         if self.cfg.axis_heading:
             out.headings = [(rest[i], axis) for i, _, axis in self.ekf.update_heading(rest)]
-        if self.known_map is None:
+        consistent = bool(out.fused or out.headings)
+        if lines:
+            self._misses = 0 if consistent else self._misses + 1
+            if consistent and self.lost:
+                self.lost = False
+                out.events.append(("recovered", "lines fit the map again: tracking"))
+            if self._misses >= self.cfg.divergence_extractions and not self.lost:
+                self._diverged(out)
+        if self.known_map is None and not self.lost and (consistent or not self.cfg.axis_heading):
+            # A line that agrees with neither a wall nor the axes is no evidence of a new wall
+            # while the filter may be off.
             self._grow_map(rest, out)
+
+    def _diverged(self, out: LocalizerOutput) -> None:
+        """The innovations say the estimate may be lost. Lines alone cannot say where the
+        robot is (a room has many parallel walls), so the filter is not widened here, which
+        would let it latch onto the wrong wall: the map stops growing, the buffered points are
+        dropped (their registration may span whatever went wrong), and the next door fix,
+        an unambiguous position, re-localises if it fails the gate."""
+        self.lost = True
+        self.divergences += 1
+        self.buffer.clear()
+        out.events.append(
+            (
+                "divergence",
+                f"divergence (NIS): {self.cfg.divergence_extractions} extractions whose lines "
+                "fit no wall and no axis; the map stops growing until lines fit again or a "
+                "door fix re-localises",
+            )
+        )
 
     def position_fix(self, xy: np.ndarray, cov: np.ndarray) -> tuple[str, str]:
         """Fuse a measured position of the base point in F0 (a door passage); returns what
         happened (``fused`` or ``relocalised``) and a line for the event log. The measurement
         is unambiguous (the robot is in that doorway), so one that fails the gate means the
         filter has drifted beyond its covariance: it then re-localises, the position taken
-        from the fix and the heading kept."""
+        from the fix and the heading kept but with its variance widened to
+        ``relocalise_sigma_deg``, so that the next walls can correct it."""
         nis = self.ekf.update_position(xy, cov, self.cfg.door_fix_gate)
         where = f"({xy[0]:.3f}, {xy[1]:.3f})"
         if nis is not None:
             return "fused", f"door fix at {where} fused (NIS {nis:.1f})"
         off = float(np.hypot(*(np.asarray(xy) - self.ekf.pose[:2])))
         self.ekf.relocalise_position(xy, cov)
+        self.lost, self._misses = False, 0
+        # A position that far off may come with a heading error too: let the walls fix it.
+        self.ekf.kf.P[2, 2] = max(
+            self.ekf.kf.P[2, 2], math.radians(self.cfg.relocalise_sigma_deg) ** 2
+        )
         return (
             "relocalised",
             f"door fix at {where} failed the gate ({100 * off:.0f} cm off): re-localised",

@@ -108,6 +108,19 @@ def _number(meta: dict, key: str, path: Path) -> float:
     return float(v)
 
 
+def _imread_quietly(path: Path) -> np.ndarray | None:
+    """cv2.imread without OpenCV's own log line on stderr for an unreadable file (the
+    caller reports it in one line)."""
+    from cv2.utils import logging as cv_log
+
+    level = cv_log.getLogLevel()
+    cv_log.setLogLevel(cv_log.LOG_LEVEL_SILENT)
+    try:
+        return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    finally:
+        cv_log.setLogLevel(level)
+
+
 def load_map(yaml_path: str | Path) -> MapData:
     """Read a map_server YAML and its image following nav2's rules."""
     path = Path(yaml_path)
@@ -144,7 +157,7 @@ def load_map(yaml_path: str | Path) -> MapData:
     occ_th = _number(meta, "occupied_thresh", path)
     free_th = _number(meta, "free_thresh", path)
     img_path = Path(image) if image.startswith("/") else path.parent / image
-    img = cv2.imread(str(img_path), cv2.IMREAD_UNCHANGED)
+    img = _imread_quietly(img_path)
     if img is None:
         raise MapFileError(f"{path}: image: cannot read {img_path}")
     if img.dtype != np.uint8:

@@ -40,6 +40,7 @@ from slam.logger import NullLogger
 from slam.mapio import save_map
 from slam.mapquality import map_quality, reference
 from slam.posegraph import GraphResult, PoseGraph
+from slam.sonarfilter import make_sonar_filter
 from slam.trajectory import write_tum
 
 
@@ -73,9 +74,12 @@ class RunResult:
     map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
+    divergences: int = 0  # times the localiser found itself lost (NIS test) and started over
+    graph_error: str | None = None  # the pose graph failed: the outputs use the EKF instead
     interrupted: bool = False  # stopped by a signal before the mission ended
     backend: str = "builtin"
     backend_error: str | None = None  # the robot failed mid-run (CoppeliaSim gone)
+    faults: list[tuple[float, str]] = field(default_factory=list)  # injected: (t, what)
 
     @property
     def steps(self) -> int:
@@ -114,10 +118,11 @@ class RunResult:
             out["line_updates"] = len(self.nis)
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
+            out["divergences"] = self.divergences
         return _clean(out, 5)
 
     def mapping_metrics(self) -> dict:
-        out: dict = {"map_from": self.grid_poses or None}
+        out: dict = {"map_from": self.grid_poses or None, "graph_error": self.graph_error}
         if self.graph is not None:
             out["graph_ate_rmse_m"] = mx.ate_rmse(self.graph_f0, self.truth_f0)
             ok = np.all(np.isfinite(self.graph_f0), axis=1)
@@ -133,12 +138,31 @@ class RunResult:
         out["map_quality"] = {k: _clean(v) for k, v in self.map_quality.items()}
         return _clean(out, 5)
 
+    def _fault_metrics(self) -> dict:
+        """The injected faults and, after each kidnapping, how long the EKF took to be back
+        within 10 cm and 3 deg of the true pose (None: not in the rest of the run)."""
+        out: dict = {"injected": [{"t_s": round(t, 2), "what": w} for t, w in self.faults]}
+        kidnaps = [t for t, w in self.faults if "kidnapped" in w]
+        if kidnaps and len(self.ekf_f0):
+            err = np.hypot(*(self.ekf_f0[:, :2] - self.truth_f0[:, :2]).T)
+            dth = np.abs(
+                np.remainder(self.ekf_f0[:, 2] - self.truth_f0[:, 2] + np.pi, 2 * np.pi) - np.pi
+            )
+            good = (err < 0.10) & (dth < math.radians(3.0))
+            rec = []
+            for t_k in kidnaps:
+                after = np.nonzero((self.t >= t_k) & good)[0]
+                rec.append(round(float(self.t[after[0]] - t_k), 2) if len(after) else None)
+            out["kidnap_recovery_s"] = rec
+        return out
+
     def metrics(self) -> dict:
         return {
             "complete": self.complete,
             "interrupted": self.interrupted,
             "backend": self.backend,
             "backend_error": self.backend_error,
+            "faults": self._fault_metrics(),
             "scene": self.scene_name,
             "seed": self.seed,
             "steps": self.steps,
@@ -336,6 +360,7 @@ def run(
     f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
     frame = sim.reset()
+    sonar_filter = make_sonar_filter(cfg.sonar_filter)
     collision_steps = n_contacts = n_walls = 0
     shown_goal = None
     wall0 = time.perf_counter()
@@ -343,6 +368,8 @@ def run(
     k = 0
     complete, interrupted = True, False
     backend_error: str | None = None
+    graph_error: str | None = None
+    fault_log: list[tuple[float, str]] = []  # faults the simulator injected (t, text)
     while True:
         logger.set_time(k, frame.t)
         if frame.collided:
@@ -353,13 +380,17 @@ def run(
                     f"t={frame.t:.2f} s: collision with {', '.join(frame.contacts)}", "ERROR"
                 )
         true_f0 = geo.compose(world_to_f0, frame.true_pose)
-        est = localizer.step(frame.wheel_angles, frame.sonar_ranges)
+        sonar = sonar_filter(frame.sonar_ranges)  # what the estimator and navigator use
+        est = localizer.step(frame.wheel_angles, sonar)
         for _kind, text in est.events:
             logger.event(f"t={frame.t:.2f} s: {text}")
+        for t_fault, text in _drain(getattr(sim, "fault_events", None)):
+            logger.event(f"t={t_fault:.2f} s: {text}", "WARN")
+            fault_log.append((t_fault, text))
         if est.corner is not None:
             f0_found_t = frame.t
             f0_est_world = geo.compose(frame.true_pose, est.corner.f0_in_base)
-        t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, frame.sonar_ranges
+        t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, sonar
         nis.extend(est.nis)
         if est.f0_known:
             if est.scan_base is not None:  # lines were extracted: the map may have changed
@@ -369,7 +400,7 @@ def run(
                     navigator.set_known_walls(walls)
             odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
-            command = navigator.update(pose, frame.sonar_ranges, frame.t)
+            command = navigator.update(pose, sonar, frame.t)
             done = navigator.done
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
@@ -379,29 +410,32 @@ def run(
                 logger.event(f"t={frame.t:.2f} s: {text}")
                 est.pose_f0, est.cov_f0 = localizer.ekf.pose, localizer.ekf.cov
             ekf[k], ekf_cov[k] = est.pose_f0, est.cov_f0
-            grid.update(est.pose_f0, frame.sonar_ranges)
+            grid.update(est.pose_f0, sonar)
             if k % cfg.grid.log_every_steps == 0:
                 logger.grid(grid)
             if graph is not None:
-                if not graph.started:
-                    graph.start(k, est.pose_f0, est.cov_f0)
-                else:
-                    graph.step(
-                        k,
-                        *est.increments,
-                        est.pose_f0,
-                        est.fused,
-                        est.headings,
-                        est.added,
-                        localizer.ekf.map,
-                        est.candidates,
-                        fix,
-                    )
-                    if len(graph.key_steps) >= n_keys_logged + cfg.graph.log_every_keyframes:
-                        n_keys_logged = len(graph.key_steps)
-                        logger.graph(graph.online_poses())
+                try:
+                    if not graph.started:
+                        graph.start(k, est.pose_f0, est.cov_f0)
+                    else:
+                        graph.step(
+                            k,
+                            *est.increments,
+                            est.pose_f0,
+                            est.fused,
+                            est.headings,
+                            est.added,
+                            localizer.ekf.map,
+                            est.candidates,
+                            fix,
+                        )
+                        if len(graph.key_steps) >= n_keys_logged + cfg.graph.log_every_keyframes:
+                            n_keys_logged = len(graph.key_steps)
+                            logger.graph(graph.online_poses())
+                except RuntimeError as e:  # gtsam: e.g. an indeterminant system
+                    graph, graph_error = None, _graph_failed(e, frame.t, logger)
         else:
-            command = bootstrap.update(est.odom_pose, frame.sonar_ranges, frame.t)
+            command = bootstrap.update(est.odom_pose, sonar, frame.t)
             done = False
             if bootstrap.done:
                 logger.event(f"t={frame.t:.2f} s: bootstrap finished without finding F0", "ERROR")
@@ -440,8 +474,11 @@ def run(
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     graph_res, graph_f0 = None, np.full((n, 3), np.nan)
     if graph is not None and graph.started:
-        graph_res = graph.finish(localizer.ekf.map)
-        graph_f0 = interpolate_poses(graph_res.key_steps, graph_res.optimised, odom[:n])
+        try:
+            graph_res = graph.finish(localizer.ekf.map)
+            graph_f0 = interpolate_poses(graph_res.key_steps, graph_res.optimised, odom[:n])
+        except RuntimeError as e:
+            graph_error = _graph_failed(e, float(t[n - 1]), logger)
     poses = {"graph": graph_f0, "ekf": ekf[:n], "odometry": odom_f0, "truth": truth[:n]}
     final_grid, final_from, quality = _final_maps(cfg, scene, poses, ranges[:n], grid)
     if graph_res is not None:
@@ -476,9 +513,12 @@ def run(
         map_quality=quality,
         ranges=ranges[:n],
         door_fixes=door_fixes,
+        divergences=localizer.divergences,
+        graph_error=graph_error,
         interrupted=interrupted,
         backend=cfg.backend,
         backend_error=backend_error,
+        faults=fault_log,
     )
 
 
@@ -504,6 +544,22 @@ def _final_maps(
         if name == "graph":
             final, final_from = g, "graph"
     return final, final_from, quality
+
+
+def _graph_failed(e: RuntimeError, t: float, logger) -> str:
+    """Log a gtsam failure; the run goes on, its outputs from the EKF."""
+    msg = (str(e).strip().splitlines() or ["RuntimeError"])[0]
+    logger.event(f"t={t:.2f} s: pose graph failed ({msg}): the EKF trajectory is used", "ERROR")
+    return msg
+
+
+def _drain(events: list | None) -> list:
+    """Take every queued item out of ``events`` (None: nothing)."""
+    if not events:
+        return []
+    out = list(events)
+    events.clear()
+    return out
 
 
 def _known_walls(line_map) -> np.ndarray:

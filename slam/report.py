@@ -85,7 +85,26 @@ def load_run(folder: Path) -> dict:
             if name == "ekf":
                 run["ekf_cov"] = _read_cov(folder / "ekf_cov.npy", len(te), idx, ok, len(t))
         run[name] = est
+    run["map"] = _read_map(folder)
     return run
+
+
+def _read_map(folder: Path):
+    """(map metadata, log-odds) of a run folder, None when it has no map; bad files raise
+    one-line SceneErrors here, before anything is written."""
+    lo_path, map_yaml = folder / "logodds.npy", folder / "map.yaml"
+    if not (lo_path.exists() and map_yaml.exists()):
+        return None
+    from slam.mapio import load_map
+
+    meta = load_map(map_yaml)
+    try:
+        lo = np.load(lo_path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise SceneError(f"{lo_path}: not a readable .npy file ({type(e).__name__})") from None
+    if lo.ndim != 2 or not np.isfinite(lo).all():
+        raise SceneError(f"{lo_path}: expected a finite 2-D log-odds grid, got shape {lo.shape}")
+    return meta, lo
 
 
 def _read_cov(path: Path, n_lines: int, idx, ok, n: int) -> np.ndarray:
@@ -397,15 +416,11 @@ def figures(runs: list[dict], rows: list[dict], out: Path) -> list[str]:
     plt.close(fig)
     names.append("errors.png")
 
-    lo_path = run["folder"] / "logodds.npy"
-    map_yaml = run["folder"] / "map.yaml"
-    if lo_path.exists() and map_yaml.exists():
+    if run["map"] is not None:
         from slam.grid import make_grid
-        from slam.mapio import load_map
         from slam.mapquality import reference
 
-        meta = load_map(map_yaml)
-        lo = np.load(lo_path, allow_pickle=False)
+        meta, lo = run["map"]
         grid = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
         if lo.shape == grid.logodds.shape:
             ref = reference(scene, grid)

@@ -1,0 +1,41 @@
+"""Sonar triggers of the behaviours with ``confirm_steps``: one false echo or one lost echo
+cannot fire them; a condition that holds does, that many periods later."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navigation.behaviours import FRONT, LEFT_FRONT, LEFT_REAR, ApproachWall, WallFollow
+
+INF = np.inf
+POSE = np.zeros(3)
+
+
+def _ring(front: float = INF, left: float | None = None) -> np.ndarray:
+    r = np.full(16, INF)
+    r[list(FRONT)] = front
+    if left is not None:
+        r[[LEFT_FRONT, LEFT_REAR]] = left
+    return r
+
+
+def test_approach_stops_only_on_a_confirmed_wall():
+    a = ApproachWall(0.6, confirm_steps=3)
+    assert not a.update(POSE, _ring(0.3), 0.0).done  # a spike
+    assert not a.update(POSE, _ring(), 0.05).done
+    outs = [a.update(POSE, _ring(0.55), 0.1 + 0.05 * k).done for k in range(3)]
+    assert outs == [False, False, True]
+    # Without confirmation (the default) the first short reading stops it.
+    assert ApproachWall(0.6).update(POSE, _ring(0.3), 0.0).done
+
+
+def test_wall_follow_ignores_short_losses_of_the_side_echoes(robot):
+    w = WallFollow("left", 0.45, 5.0, robot.sonar_xy, stop_at_corner=True, confirm_steps=4)
+    for k in range(5):
+        assert not w.update(POSE, _ring(left=0.40), 0.05 * k).done
+    for k in range(3):  # both side echoes lost for three periods: still following
+        assert not w.update(POSE, _ring(), 0.3 + 0.05 * k).done
+    assert w.corners == []
+    w.update(POSE, _ring(left=0.40), 0.5)
+    outs = [w.update(POSE, _ring(), 0.55 + 0.05 * k).done for k in range(4)]
+    assert outs == [False, False, False, True] and w.corners == ["convex"]
