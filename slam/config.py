@@ -7,6 +7,7 @@ file and the field.
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any, Literal
 
@@ -100,8 +101,52 @@ def parse_config(data: dict[str, Any], source: str) -> RunConfig:
         raise ConfigError(format_validation_error(source, e)) from None
 
 
+def _set(data: dict, schema: dict, dotted: str, value: Any, source: str) -> None:
+    """Set ``dotted`` in ``data``; the key must exist in ``schema`` (the full base config)."""
+    keys = dotted.split(".")
+    node, ref = data, schema
+    for k in keys[:-1]:
+        if not isinstance(ref.get(k), dict):
+            raise ConfigError(f"{source}: {dotted}: {k} is not a section of the configuration")
+        ref = ref[k]
+        node = node.setdefault(k, {})
+    if keys[-1] not in ref:
+        raise ConfigError(f"{source}: {dotted}: unknown key")
+    if keys[-1] == "profile":  # the profile supplies the other values unless they are set
+        node.clear()
+    node[keys[-1]] = value
+
+
+def apply_dotted(base: dict, overrides: dict[str, Any], source: str) -> dict:
+    """``base`` (a full configuration as plain data) with ``overrides`` (dotted keys) set.
+    Setting a sonar ``profile`` resets the values that profile supplies, unless the same
+    overrides set them too."""
+    data = copy.deepcopy(base)
+    # Profiles first, so that values set next to them win over the profile's.
+    for dotted in sorted(overrides, key=lambda k: not k.endswith(".profile")):
+        _set(data, base, dotted, overrides[dotted], source)
+    return data
+
+
+def _dotted(data: dict, schema: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested mappings as dotted keys, down to the leaves of ``schema`` (a section of the
+    schema whose value in ``data`` is not a mapping stays one key, and fails validation)."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        sub = schema.get(k) if isinstance(schema, dict) else None
+        if isinstance(v, dict) and isinstance(sub, dict) and sub:
+            out.update(_dotted(v, sub, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
 def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> RunConfig:
-    """Defaults, then the YAML file (if any), then ``overrides`` (e.g. from the command line)."""
+    """Defaults, then the YAML file (if any), then ``overrides`` (e.g. from the command line).
+
+    The file may give only what it changes, at any depth (``sim: {faults: ...}`` keeps the
+    rest of the default ``sim``); a run folder's ``config.yaml`` gives everything."""
     data: dict[str, Any] = {}
     source = "<defaults>"
     if path is not None:
@@ -111,7 +156,8 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
             raise ConfigError(str(e)) from None
         source = str(path)
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    return parse_config(data, source)
+    base = RunConfig().model_dump(mode="json")
+    return parse_config(apply_dotted(base, _dotted(data, base), source), source)
 
 
 def dump_config(cfg: RunConfig) -> str:

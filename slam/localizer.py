@@ -13,7 +13,12 @@ Two phases:
 
 Door passages add position fixes (``position_fix``: measured by the navigator's door
 behaviour from the side sonars, fused through a gate, and re-localising the filter when they
-fail it). Each buffered return takes part in several extractions; the line covariance is inflated by
+fail it). A divergence test watches the innovations: when ``divergence_extractions``
+extractions in a row bring long lines that fit neither a wall (2-dof gate) nor an axis (1-dof
+gate), the localiser counts a divergence, stops growing the map and drops its buffer, until a
+line fits again or a door fix re-localises (see ``_diverged``).
+
+Each buffered return takes part in several extractions; the line covariance is inflated by
 how many (``reuse``), so that the filter does not count the same echo as new evidence twice.
 Estimators take measurements only: they never step the world.
 """
@@ -285,7 +290,8 @@ class Localizer:
         )
         return (
             "relocalised",
-            f"door fix at {where} failed the gate ({100 * off:.0f} cm off): re-localised",
+            f"door fix at {where} failed the gate ({100 * off:.0f} cm off): re-localised, "
+            "heading variance widened",
         )
 
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:

@@ -19,7 +19,6 @@ field.
 
 from __future__ import annotations
 
-import copy
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from sim.scene import read_yaml
-from slam.config import ConfigError, RunConfig, load_config, parse_config
+from slam.config import ConfigError, RunConfig, apply_dotted, load_config, parse_config
 
 _KEYS = {"seeds", "root_seed", "config", "set", "grid"}
 
@@ -45,30 +44,6 @@ class Job:
 def sweep_seeds(n: int, root: int) -> list[int]:
     """``n`` run seeds spawned from ``root`` (each a 32-bit integer the run config records)."""
     return [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(root).spawn(n)]
-
-
-def _set(data: dict, schema: dict, dotted: str, value: Any, source: str) -> None:
-    """Set ``dotted`` in ``data``; the key must exist in ``schema`` (the full base config)."""
-    keys = dotted.split(".")
-    node, ref = data, schema
-    for k in keys[:-1]:
-        if not isinstance(ref.get(k), dict):
-            raise ConfigError(f"{source}: {dotted}: {k} is not a section of the configuration")
-        ref = ref[k]
-        node = node.setdefault(k, {})
-    if keys[-1] not in ref:
-        raise ConfigError(f"{source}: {dotted}: unknown key")
-    if keys[-1] == "profile":  # the profile supplies the other values unless they are set
-        node.clear()
-    node[keys[-1]] = value
-
-
-def _apply(base: dict, overrides: dict[str, Any], source: str) -> dict:
-    data = copy.deepcopy(base)
-    # Profiles first, so that values set next to them win over the profile's.
-    for dotted in sorted(overrides, key=lambda k: not k.endswith(".profile")):
-        _set(data, base, dotted, overrides[dotted], source)
-    return data
 
 
 def label(value: Any) -> str:
@@ -114,7 +89,7 @@ def load_sweep(path: Path, overrides: dict[str, Any] | None = None) -> list[Job]
     jobs = []
     for c, combo in enumerate(combos):
         where = f"{path}: " + (", ".join(f"{k}={label(v)}" for k, v in combo.items()) or "set")
-        data = _apply(base, {**fixed, **combo}, str(path))
+        data = apply_dotted(base, {**fixed, **combo}, str(path))
         cfg = parse_config(data, where)
         for i, seed in enumerate(seed_list):
             name = f"c{c:02d}_seed_{i:03d}" if keys else f"seed_{i:03d}"

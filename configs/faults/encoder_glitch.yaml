@@ -1,0 +1,9 @@
+# Fault scenario of README "Reliability" (python -m slam.run --config configs/faults/encoder_glitch.yaml --seed S),
+# with the settings of configs/faulty_sonar.yaml.
+sonar_filter: confirmed
+navigation:
+  confirm_steps: 10
+sim:
+  faults:
+    encoder_glitches:     # the left count jumps by 1 rad at 90 s
+      - {t_s: 90.0, wheel: left, jump_rad: 1.0}

@@ -1,0 +1,10 @@
+# Fault scenario of README "Reliability" (python -m slam.run --config configs/faults/slip_bursts.yaml --seed S),
+# with the settings of configs/faulty_sonar.yaml.
+sonar_filter: confirmed
+navigation:
+  confirm_steps: 10
+sim:
+  faults:
+    slip_bursts:          # the wheels roll +-10 % more than the encoders say, for 2 s
+      - {t_s: 60.0, duration_s: 2.0, left: 0.1, right: -0.1}
+      - {t_s: 130.0, duration_s: 2.0, left: -0.1, right: 0.1}

@@ -1,0 +1,8 @@
+# Fault scenario of README "Reliability" (python -m slam.run --config configs/faults/spurious5.yaml --seed S),
+# with the settings of configs/faulty_sonar.yaml.
+sonar_filter: confirmed
+navigation:
+  confirm_steps: 10
+sim:
+  faults:
+    spurious_prob: 0.05   # 5 % of the readings replaced by a false echo in [0.05, 0.5] m

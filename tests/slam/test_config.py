@@ -1,0 +1,48 @@
+"""Run config files: a file gives only what it changes, at any depth; the example files load."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from slam.config import ConfigError, RunConfig, load_config
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def test_a_partial_section_keeps_the_other_defaults(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("sim:\n  faults:\n    spurious_prob: 0.05\n")
+    cfg, default = load_config(path), RunConfig()
+    assert cfg.sim.faults.spurious_prob == 0.05
+    assert cfg.sim.drive == default.sim.drive and cfg.sim.sonar == default.sim.sonar
+
+
+def test_a_sonar_profile_brings_its_values_unless_set_beside_it(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("sim:\n  sonar:\n    profile: p3dx\n    dropout_prob: 0.0\n")
+    sonar = load_config(path).sim.sonar
+    assert sonar.range_max_m == 5.0 and sonar.dropout_prob == 0.0
+
+
+def test_unknown_nested_keys_are_named(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("sim:\n  faults:\n    kidnap: []\n")
+    with pytest.raises(ConfigError, match=r"sim.faults.kidnap: unknown key"):
+        load_config(path)
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.rglob("*.yaml")), ids=lambda p: p.stem)
+def test_the_shipped_configs_load(path):
+    cfg = load_config(path)
+    assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
+
+
+def test_a_dumped_config_loads_back_the_same(tmp_path):
+    from slam.config import dump_config
+
+    cfg = load_config(CONFIGS / "faults" / "kidnap.yaml")
+    path = tmp_path / "dump.yaml"
+    path.write_text(dump_config(cfg))
+    assert load_config(path) == cfg
