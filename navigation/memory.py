@@ -3,9 +3,10 @@
 The ring is sparse (16 cones) and reaches only 1 m, so what the robot saw a few seconds ago
 matters for avoidance. Each echo says "something lies on this arc" (the whole +/-15 deg cone at
 the measured range); the arc is sampled at a few bearings and the cells it touches are stamped
-with the time. Obstacles are the cells stamped within the last ``horizon_s``. Nothing is ever
-cleared by a missing echo, because a smooth surface seen at more than 45 deg incidence gives no
-echo although it is there.
+with the time. Obstacles are the cells stamped within the last ``horizon_s`` (with
+``min_hits`` 2, by two readings less than ``confirm_s`` apart: a false echo is no obstacle).
+Nothing is ever cleared by a missing echo, because a smooth surface seen at more than 45 deg
+incidence gives no echo although it is there.
 
 The grid lives in the frame of the poses it is given (the room frame F0 for the pipeline).
 """
@@ -29,12 +30,19 @@ class EchoMemory:
         horizon_s: float = 30.0,
         arc_half_angle_deg: float = 12.0,
         arc_samples: int = 5,
+        min_hits: int = 1,
+        confirm_s: float = 0.5,
     ):
         xmin, xmax, ymin, ymax = extent
         self.origin = np.array([xmin, ymin], dtype=float)
         self.cell = cell_m
         self.shape = (math.ceil((ymax - ymin) / cell_m) + 1, math.ceil((xmax - xmin) / cell_m) + 1)
         self.stamp = np.full(self.shape, -np.inf)  # [row = y, col = x], last echo time [s]
+        # With min_hits 2: when a second reading echoed from the cell within confirm_s.
+        self.confirmed = np.full(self.shape, -np.inf)
+        if min_hits not in (1, 2):
+            raise ValueError(f"min_hits must be 1 or 2, got {min_hits}")
+        self.min_hits, self.confirm_s = min_hits, confirm_s
         self.horizon_s = horizon_s
         self._sonar_xy = np.asarray(sonar_xy, dtype=float)
         self._sonar_yaw = np.asarray(sonar_yaw, dtype=float)
@@ -67,7 +75,12 @@ class EchoMemory:
             & (ij[:, 1] >= 0)
             & (ij[:, 1] < self.shape[0])
         )
-        self.stamp[ij[ok, 1], ij[ok, 0]] = t
+        cells = np.unique(ij[ok, 1] * self.shape[1] + ij[ok, 0])  # once per reading
+        stamp, confirmed = self.stamp.reshape(-1), self.confirmed.reshape(-1)
+        last = stamp[cells]
+        again = (last < t) & (t - last <= self.confirm_s)
+        confirmed[cells[again]] = t
+        stamp[cells] = t
 
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
         """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon."""
@@ -77,11 +90,18 @@ class EchoMemory:
         c1, r1 = min(hi[0], self.shape[1]), min(hi[1], self.shape[0])
         if c0 >= c1 or r0 >= r1:
             return np.zeros((0, 2))
-        rows, cols = np.nonzero(self.stamp[r0:r1, c0:c1] >= t - self.horizon_s)
+        rows, cols = np.nonzero(self._recent(t, np.s_[r0:r1, c0:c1]))
         pts = self.origin + (np.column_stack([cols + c0, rows + r0]) + 0.5) * self.cell
         d2 = np.sum((pts - xy) ** 2, axis=1)
         return pts[d2 <= radius * radius]
 
     def occupied(self, t: float) -> np.ndarray:
         """Boolean grid [row = y, col = x] of the cells stamped within the horizon."""
-        return self.stamp >= t - self.horizon_s
+        return self._recent(t, np.s_[:, :])
+
+    def _recent(self, t: float, window) -> np.ndarray:
+        """Cells with an echo within the horizon (with ``min_hits`` 2, an echo confirmed by
+        another reading less than ``confirm_s`` earlier: a false echo is not an obstacle)."""
+        if self.min_hits == 2:
+            return self.confirmed[window] >= t - self.horizon_s
+        return self.stamp[window] >= t - self.horizon_s

@@ -41,6 +41,12 @@ class NavigationConfig(StrictModel):
     dwa_every_steps: int = Field(2, ge=1, description="DWA decision period in control steps")
     memory_horizon_s: float = Field(30.0, gt=0, description="how long an echo is remembered")
     memory_cell_m: float = Field(0.05, gt=0)
+    memory_min_hits: int = Field(
+        1,
+        ge=1,
+        le=2,
+        description="readings that must echo from a cell (2: within 0.5 s) to make it an obstacle",
+    )
     memory_arc_half_angle_deg: float = Field(
         12.0, ge=0, le=15.0, description="bearing spread of the arc each echo stamps"
     )
@@ -163,6 +169,7 @@ class Navigator:
             cfg.memory_cell_m,
             cfg.memory_horizon_s,
             cfg.memory_arc_half_angle_deg,
+            min_hits=cfg.memory_min_hits,
         )
         self.braitenberg = Braitenberg(cfg.braitenberg, robot.n_sonars)
         self.dwa = (

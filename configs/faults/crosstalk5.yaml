@@ -3,6 +3,8 @@
 sonar_filter: confirmed
 navigation:
   confirm_steps: 10
+  memory_min_hits: 2
+  memory_horizon_s: 10.0
 sim:
   faults:
     crosstalk_prob: 0.05  # 5 % of the readings are a neighbour's

@@ -3,6 +3,8 @@
 sonar_filter: confirmed
 navigation:
   confirm_steps: 10
+  memory_min_hits: 2
+  memory_horizon_s: 10.0
 sim:
   sonar:
     dropout_prob: 0.3     # 30 % of the echoes lost

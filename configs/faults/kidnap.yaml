@@ -3,6 +3,8 @@
 sonar_filter: confirmed
 navigation:
   confirm_steps: 10
+  memory_min_hits: 2
+  memory_horizon_s: 10.0
 sim:
   faults:
     kidnaps:              # carried 0.5 m and turned 20 deg at 120 s, the wheels still

@@ -3,6 +3,8 @@
 sonar_filter: confirmed
 navigation:
   confirm_steps: 10
+  memory_min_hits: 2
+  memory_horizon_s: 10.0
 sim:
   faults:
     slip_bursts:          # the wheels roll +-10 % more than the encoders say, for 2 s

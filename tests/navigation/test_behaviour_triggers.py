@@ -39,3 +39,17 @@ def test_wall_follow_ignores_short_losses_of_the_side_echoes(robot):
     w.update(POSE, _ring(left=0.40), 0.5)
     outs = [w.update(POSE, _ring(), 0.55 + 0.05 * k).done for k in range(4)]
     assert outs == [False, False, False, True] and w.corners == ["convex"]
+
+
+def test_echo_memory_with_two_hits_ignores_a_single_false_echo(robot):
+    from navigation.memory import EchoMemory
+
+    mem = EchoMemory((-2.0, 2.0, -2.0, 2.0), robot.sonar_xy, robot.sonar_yaw, min_hits=2)
+    spike = np.full(16, INF)
+    spike[3] = 0.3
+    mem.add(POSE, spike, 0.0)
+    mem.add(POSE, spike, 0.0)  # the same reading twice is still one reading
+    assert not mem.occupied(0.1).any()
+    mem.add(POSE, spike, 0.05)  # a second reading confirms it
+    assert mem.occupied(0.1).any() and len(mem.points_near(POSE[:2], 1.0, 0.1)) > 0
+    assert not EchoMemory((-2, 2, -2, 2), robot.sonar_xy, robot.sonar_yaw).occupied(0.0).any()
