@@ -92,35 +92,33 @@ def _case_evaluator_given_a_recording(tmp, run_folder):
     return "slam.evaluate", [rrd, "--out", tmp / "o"], "run.rrd"
 
 
-def _case_truncated_logodds(tmp, run_folder):
+def _evaluate_with(tmp, run_folder, name: str, content: bytes):
+    """The evaluator on a copy of the run folder whose file ``name`` holds ``content``."""
     folder = tmp / "run"
     shutil.copytree(run_folder, folder)
-    data = (folder / "logodds.npy").read_bytes()
-    (folder / "logodds.npy").write_bytes(data[: len(data) // 2])
-    return "slam.evaluate", [folder, "--out", tmp / "o"], "logodds.npy"
+    (folder / name).write_bytes(content)
+    return "slam.evaluate", [folder, "--out", tmp / "o"], name
+
+
+def _case_truncated_logodds(tmp, run_folder):
+    data = (run_folder / "logodds.npy").read_bytes()
+    return _evaluate_with(tmp, run_folder, "logodds.npy", data[: len(data) // 2])
 
 
 def _case_truncated_map_yaml(tmp, run_folder):
-    folder = tmp / "run"
-    shutil.copytree(run_folder, folder)
-    (folder / "map.yaml").write_text("image: map.pgm\nresolution: 0.05\norigin: [0.0, ")
-    return "slam.evaluate", [folder, "--out", tmp / "o"], "map.yaml"
+    return _evaluate_with(
+        tmp, run_folder, "map.yaml", b"image: map.pgm\nresolution: 0.05\norigin: [0.0, "
+    )
 
 
 def _case_truncated_map_pgm(tmp, run_folder):
-    folder = tmp / "run"
-    shutil.copytree(run_folder, folder)
-    data = (folder / "map.pgm").read_bytes()
-    (folder / "map.pgm").write_bytes(data[:20])
-    return "slam.evaluate", [folder, "--out", tmp / "o"], "map.pgm"
+    return _evaluate_with(tmp, run_folder, "map.pgm", (run_folder / "map.pgm").read_bytes()[:20])
 
 
 def _case_truncated_covariances(tmp, run_folder):
-    folder = tmp / "run"
-    shutil.copytree(run_folder, folder)
-    data = (folder / "ekf_cov.npy").read_bytes()
-    (folder / "ekf_cov.npy").write_bytes(data[:200])
-    return "slam.evaluate", [folder, "--out", tmp / "o"], "ekf_cov.npy"
+    return _evaluate_with(
+        tmp, run_folder, "ekf_cov.npy", (run_folder / "ekf_cov.npy").read_bytes()[:200]
+    )
 
 
 CASES = [

@@ -5,6 +5,7 @@ CoppeliaSim."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -28,6 +29,15 @@ def _builtin(cfg: RunConfig) -> Simulator:
     return pipeline.make_backend(cfg, pipeline.prepare(cfg))
 
 
+@contextlib.contextmanager
+def _serving(cfg, **kw):
+    server = FakeCoppelia(lambda: _builtin(cfg), **kw)
+    try:
+        yield server
+    finally:
+        server.close()
+
+
 @pytest.fixture
 def small():
     cfg = RunConfig(scene="small_room")
@@ -36,10 +46,8 @@ def small():
 
 @pytest.fixture
 def fake(small):
-    cfg, _ = small
-    server = FakeCoppelia(lambda: _builtin(cfg))
-    yield server
-    server.close()
+    with _serving(small[0]) as server:
+        yield server
 
 
 def _backend(cfg, prepared, port, **kw) -> CoppeliaBackend:
@@ -88,35 +96,26 @@ def test_requests_carry_plain_numbers_and_commands_are_clipped(small, fake):
 
 def test_modern_object_names_are_found_too(small):
     cfg, prepared = small
-    server = FakeCoppelia(lambda: _builtin(cfg), paths=modern_paths())
-    try:
+    with _serving(cfg, paths=modern_paths()) as server:
         robot = _backend(cfg, prepared, server.port)
         assert np.isfinite(robot.reset().true_pose).all()
         robot.close()
-    finally:
-        server.close()
 
 
 def test_a_missing_sensor_is_named(small):
     cfg, prepared = small
     paths = legacy_paths()
     del paths["/Pioneer_p3dx/Pioneer_p3dx_ultrasonicSensor16"]
-    server = FakeCoppelia(lambda: _builtin(cfg), paths=paths)
-    try:
-        with pytest.raises(CoppeliaError, match=r"no ultrasonic sensor 16: tried /Pioneer_p3dx/"):
-            _backend(cfg, prepared, server.port).connect()
-    finally:
-        server.close()
+    message = r"no ultrasonic sensor 16: tried /Pioneer_p3dx/"
+    with _serving(cfg, paths=paths) as server, pytest.raises(CoppeliaError, match=message):
+        _backend(cfg, prepared, server.port).connect()
 
 
 def test_a_different_time_step_is_refused(small):
     cfg, prepared = small
-    server = FakeCoppelia(lambda: _builtin(cfg), dt=0.01)
-    try:
-        with pytest.raises(CoppeliaError, match=r"steps at 0.01 s .* set sim.dt_s"):
-            _backend(cfg, prepared, server.port).connect()
-    finally:
-        server.close()
+    message = r"steps at 0.01 s .* set sim.dt_s"
+    with _serving(cfg, dt=0.01) as server, pytest.raises(CoppeliaError, match=message):
+        _backend(cfg, prepared, server.port).connect()
 
 
 def test_no_coppeliasim_means_one_line_after_the_timeout(small):
@@ -146,25 +145,16 @@ def test_the_pipeline_runs_the_same_on_the_fake_as_on_the_builtin(small, fake):
     assert err.max() < 0.05, f"trajectories part by {err.max():.3f} m"
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "slam.run", *map(str, args)], capture_output=True, text=True
-    )
+def _run_args(port, out, *extra) -> list[str]:
+    """``python -m slam.run`` on the small room through the CoppeliaSim backend."""
+    args = ["--scene", "small_room", "--backend", "coppeliasim", "--port", port, "--out", out]
+    return [sys.executable, "-m", "slam.run", *map(str, [*args, *extra])]
 
 
 def test_cli_runs_on_the_fake_and_writes_the_run_folder(fake, tmp_path):
     out = tmp_path / "run"
-    proc = _cli(
-        "--scene",
-        "small_room",
-        "--backend",
-        "coppeliasim",
-        "--port",
-        fake.port,
-        "--out",
-        out,
-        "-q",
-        "--no-rrd",
+    proc = subprocess.run(
+        _run_args(fake.port, out, "-q", "--no-rrd"), capture_output=True, text=True
     )
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -175,58 +165,22 @@ def test_cli_runs_on_the_fake_and_writes_the_run_folder(fake, tmp_path):
 
 def test_cli_without_coppeliasim_writes_nothing(tmp_path):
     out = tmp_path / "run"
-    proc = _cli(
-        "--scene",
-        "small_room",
-        "--backend",
-        "coppeliasim",
-        "--port",
-        1,
-        "--out",
-        out,
-        "--config",
-        _timeout_config(tmp_path),
-    )
-    assert proc.returncode == 2
-    assert (
-        proc.stderr.count("\n") == 1
-        and "no answer from CoppeliaSim at tcp://127.0.0.1:1" in proc.stderr
-    )
+    args = _run_args(1, out, "--config", _timeout_config(tmp_path))  # nothing on port 1
+    proc = subprocess.run(args, capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "no answer from CoppeliaSim at tcp://127.0.0.1:1" in proc.stderr
     assert not out.exists()
 
 
 def test_cli_keeps_what_was_done_when_coppeliasim_stops_answering(small, tmp_path):
-    cfg, _ = small
-    server = FakeCoppelia(lambda: _builtin(cfg))
     out = tmp_path / "run"
-    try:
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "slam.run",
-                "--scene",
-                "small_room",
-                "--backend",
-                "coppeliasim",
-                "--port",
-                str(server.port),
-                "--out",
-                str(out),
-                "-q",
-                "--no-rrd",
-                "--config",
-                str(_timeout_config(tmp_path)),
-            ],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+    with _serving(small[0]) as server:
+        args = _run_args(server.port, out, "-q", "--no-rrd", "--config", _timeout_config(tmp_path))
+        proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
         while server.steps < 200 and proc.poll() is None:
             time.sleep(0.01)
         server.mute = True
         _, stderr = proc.communicate(timeout=60)
-    finally:
-        server.close()
     assert proc.returncode == 1, stderr
     assert "no answer from CoppeliaSim" in stderr and "what was done is written" in stderr
     metrics = json.loads((out / "metrics.json").read_text())
