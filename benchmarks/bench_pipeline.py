@@ -39,7 +39,7 @@ from slam.logger import RerunLogger
 
 TARGET_RTF, TARGET_RTF_RRD, TARGET_MB_PER_MIN, TARGET_RSS_MB = 100.0, 50.0, 2.0, 400.0
 LAPS = (1, 2, 4)
-HOUR_LAPS = 15  # 15 tours of ~238 s: just under an hour simulated
+HOUR_LAPS = 15  # 15 tours: 45-55 simulated minutes (the laps differ in length)
 
 
 def _ok(good: bool) -> str:
@@ -146,9 +146,9 @@ def scaling() -> None:
     linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in rows)
     hour = rows[-1]
     print(
-        f"step loop linear in mission length within 10 %: {_ok(linear)}; one-hour mission "
-        f"({hour['sim_s']:.0f} s) peak RSS {hour['rss_mb']:.0f} MB, target < {TARGET_RSS_MB:.0f}: "
-        f"{_ok(hour['rss_mb'] < TARGET_RSS_MB)}"
+        f"step loop linear in mission length within 10 %: {_ok(linear)}; the {HOUR_LAPS}-tour "
+        f"mission ({hour['sim_s'] / 60:.0f} simulated minutes) peak RSS {hour['rss_mb']:.0f} MB, "
+        f"target < {TARGET_RSS_MB:.0f} for an hour: {_ok(hour['rss_mb'] < TARGET_RSS_MB)}"
     )
 
 
