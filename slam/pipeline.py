@@ -74,7 +74,7 @@ class RunResult:
     map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
-    divergences: int = 0  # times the localiser found itself lost (NIS test) and started over
+    divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     graph_error: str | None = None  # the pose graph failed: the outputs use the EKF instead
     interrupted: bool = False  # stopped by a signal before the mission ended
     backend: str = "builtin"
