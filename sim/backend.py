@@ -37,9 +37,14 @@ class SensorFrame:
 
 
 class Backend(Protocol):
-    """A robot that can be stepped at a fixed control period ``dt``."""
+    """A robot that can be stepped at a fixed control period ``dt``.
+
+    ``collisions`` counts contact events so far; ``fault_events`` queues ``(t, text)`` of
+    faults the backend injected (the pipeline logs and empties it)."""
 
     dt: float
+    collisions: int
+    fault_events: list[tuple[float, str]]
 
     def reset(self) -> SensorFrame:
         """Put the robot at its start and return the frame at t = 0."""
@@ -47,4 +52,8 @@ class Backend(Protocol):
 
     def step(self, wheel_cmd: np.ndarray) -> SensorFrame:
         """Apply ``[left, right]`` wheel speed requests [rad/s] for one period; return the frame."""
+        ...
+
+    def close(self) -> None:
+        """Release what the robot holds (a connection); the run calls it at the end."""
         ...

@@ -99,6 +99,8 @@ class CoppeliaBackend:
         self.scene = scene
         self.dt = dt
         self.collisions = 0  # contact events, as the built-in simulator counts them
+        self.fault_events: list[tuple[float, str]] = []  # none: CoppeliaSim injects no faults
+        self._zmq: Any = None
         self._sim: Any = None
         self._client: Any = None
         self._handles: dict[str, Any] = {}
@@ -118,6 +120,7 @@ class CoppeliaBackend:
                 "the CoppeliaSim backend needs the 'coppelia' extra: "
                 "pip install -e '.[coppelia]' (coppeliasim-zmqremoteapi-client)"
             ) from None
+        self._zmq = zmq
         client = RemoteAPIClient(host=self.cfg.host, port=self.cfg.port)
         ms = max(1, round(1000 * self.cfg.timeout_s))
         for opt, value in ((zmq.RCVTIMEO, ms), (zmq.SNDTIMEO, ms), (zmq.LINGER, 0)):
@@ -146,8 +149,7 @@ class CoppeliaBackend:
 
     def _call(self, fn, what: str):
         """Run one remote call; a timeout or a refused request becomes a CoppeliaError."""
-        import zmq
-
+        zmq = self._zmq
         try:
             return fn()
         except zmq.Again:

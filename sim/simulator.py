@@ -140,6 +140,9 @@ class Simulator:
         self._kidnap()
         return self._frame(False, ())
 
+    def close(self) -> None:
+        """Nothing to release (``sim.backend.Backend``)."""
+
     def _kidnap(self) -> None:
         """Carry the robot away if a kidnapping is due (the wheels do not turn)."""
         kidnaps = self.cfg.faults.kidnaps

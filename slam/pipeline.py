@@ -315,7 +315,7 @@ def run(
     """Run ``cfg``'s mission; log to ``logger`` (default: nothing). ``stop``: a callable
     polled after every control step; when it returns true the run ends there (interrupted)
     and everything up to that step is returned as usual. ``backend``: the robot (default:
-    ``make_backend(cfg, prepared)``); it is closed at the end if it has a ``close()``."""
+    ``make_backend(cfg, prepared)``), closed at the end of the step loop."""
     logger = logger or NullLogger()
     prepared = prepared or prepare(cfg)
     scene = prepared.scene
@@ -384,7 +384,7 @@ def run(
         est = localizer.step(frame.wheel_angles, sonar)
         for _kind, text in est.events:
             logger.event(f"t={frame.t:.2f} s: {text}")
-        for t_fault, text in _drain(getattr(sim, "fault_events", None)):
+        for t_fault, text in _drain(sim.fault_events):
             logger.event(f"t={t_fault:.2f} s: {text}", "WARN")
             fault_log.append((t_fault, text))
         if est.corner is not None:
@@ -468,8 +468,7 @@ def run(
         bar.update()
     bar.close()
     online_s = time.perf_counter() - wall0
-    if hasattr(sim, "close"):
-        sim.close()
+    sim.close()
     n = k + 1
     odom_f0 = localizer.odom_to_f0(odom[:n]) if localizer.f0_known else np.full((n, 3), np.nan)
     graph_res, graph_f0 = None, np.full((n, 3), np.nan)
@@ -553,10 +552,8 @@ def _graph_failed(e: RuntimeError, t: float, logger) -> str:
     return msg
 
 
-def _drain(events: list | None) -> list:
-    """Take every queued item out of ``events`` (None: nothing)."""
-    if not events:
-        return []
+def _drain(events: list) -> list:
+    """Take every queued item out of ``events``."""
     out = list(events)
     events.clear()
     return out

@@ -102,6 +102,11 @@ def _make_out_dir(out: Path, force: bool) -> None:
         raise SceneError(f"--out {out}: folder is not writable")
 
 
+def _ended_early(out: Path, why: str, code: int) -> int:
+    print(f"{out}: {why}; what was done is written (metrics.json: complete false)", file=sys.stderr)
+    return code
+
+
 def _link_latest(out: Path) -> None:
     """runs/latest -> the newest default run folder (best effort)."""
     latest = out.parent / "latest"
@@ -160,19 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 128 + signal.SIGINT
     if stop.signum is not None:
-        print(
-            f"{out}: interrupted at t = {result.t[-1]:.2f} s; what was done is written "
-            "(metrics.json: complete false)",
-            file=sys.stderr,
-        )
-        return 128 + stop.signum
+        return _ended_early(out, f"interrupted at t = {result.t[-1]:.2f} s", 128 + stop.signum)
     if result.backend_error is not None:
-        print(
-            f"{out}: {result.backend_error}; what was done is written "
-            "(metrics.json: complete false)",
-            file=sys.stderr,
-        )
-        return 1
+        return _ended_early(out, result.backend_error, 1)
     if args.out is None:
         _link_latest(out)
     if not args.quiet:
