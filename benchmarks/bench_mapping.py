@@ -3,9 +3,10 @@
 * Grid: the 16 sonar readings of every step of the default mission (seed 0), fused at the true
   poses into a 5 cm grid; time per reading. Target: <= 200 us.
 * Pose graph: 1,200 keyframes of a robot driving laps 1 m inside a 8 x 6 m room, seeing the
-  nearest wall at every keyframe (two walls fixed as in F0, two as (alpha, r) landmarks), through
-  ``slam.posegraph.PoseGraph`` (Python CustomFactors included). Targets: iSAM2 update <= 1 ms
-  median, batch Levenberg-Marquardt <= 100 ms.
+  nearest wall at every keyframe (two walls fixed as in F0, two as landmarks), through
+  ``slam.posegraph.PoseGraph`` with its default built-in line factors, then once more with the
+  Python CustomFactor reference for comparison. Targets: iSAM2 update <= 1 ms median, batch
+  Levenberg-Marquardt <= 100 ms.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ def bench_grid() -> None:
     )
 
 
-def bench_graph(n_keyframes: int = 1200) -> None:
+def bench_graph(n_keyframes: int = 1200, factors: str = "builtin") -> None:
     robot = RunConfig().robot
     odo = OdometryConfig(k_r_m=4e-5, k_l_m=4e-5)
     rng = np.random.default_rng(0)
@@ -62,7 +63,7 @@ def bench_graph(n_keyframes: int = 1200) -> None:
         MapLine(math.pi / 2, 6.0, facing=1, cov=np.diag([1e-4, 1e-3])),  # y = 6, landmark
         MapLine(0.0, 8.0, facing=1, cov=np.diag([1e-4, 1e-3])),  # x = 8, landmark
     ]
-    graph = PoseGraph(GraphConfig(reassociate_gates_m=[]), robot, odo)
+    graph = PoseGraph(GraphConfig(factors=factors, reassociate_gates_m=[]), robot, odo)
     pose = np.array([1.0, 1.0, 0.0])
     graph.start(0, pose, np.diag([1e-4, 1e-4, 1e-4]))
     corners = [(7.0, 1.0), (7.0, 5.0), (1.0, 5.0), (1.0, 1.0)]
@@ -92,6 +93,13 @@ def bench_graph(n_keyframes: int = 1200) -> None:
         graph.step(k, *noisy, pose, fused, [], added, walls)
     res = graph.finish()
     s = res.stats
+    if factors != "builtin":
+        print(
+            f"  the same with {factors} factors: batch {1e3 * s['batch_s']:.0f} ms "
+            f"({s['batch_iterations']} iterations), iSAM2 median "
+            f"{s['isam2_update_median_ms']:.2f} ms"
+        )
+        return
     print(
         f"pose graph: {s['keyframes']} keyframes, {s['ekf_line_factors']} line factors, "
         f"{s['landmarks']} landmarks, {s['factors']} factors"
@@ -113,6 +121,7 @@ def main() -> None:
     print(machine_line())
     bench_grid()
     bench_graph()
+    bench_graph(factors="custom")
 
 
 if __name__ == "__main__":

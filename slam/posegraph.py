@@ -10,11 +10,27 @@ sits on the pose it was measured from). Factors:
   end pose (gtsam's tangent space), floored so that a robot standing still is not a singular
   constraint;
 * a line observed in the base frame, matched (by the EKF's gated one-to-one association) to a
-  map wall: a unary ``CustomFactor`` for a wall with a fixed (alpha, r) (the two F0 walls, or
-  every wall of a known map), a binary one to an (alpha, r) landmark (``Vector2``) for a wall
-  found during the run. Snapped walls (indoor walls along the F0 axes) have a prior on alpha;
+  map wall: a unary factor for a wall with a fixed (alpha, r) (the two F0 walls, or every wall
+  of a known map), a binary one to a landmark for a wall found during the run. Snapped walls
+  (indoor walls along the F0 axes) have a prior on their angle;
 * a line fused only for its heading (it matched no wall, its direction is the nearest F0 axis):
-  a unary 1-dof factor on theta;
+  a unary 1-dof factor on theta.
+
+Line factors come in two forms (``GraphConfig.factors``), the same measurement to first order:
+
+* ``builtin`` (default): gtsam's own factors, no Python in the optimiser. A line seen from a
+  pose fixes the heading and the distance to the wall, not the position along it, so a wall
+  with a fixed (alpha, r) is a ``PriorFactorPose2`` on the heading the line implies and a
+  position on the wall (the estimate's projection), whose information matrix holds the line's
+  (alpha, r) information in those two directions and almost none (sigma 100 m) along the wall.
+  A wall landmark is a ``Pose2`` (a point of the wall, its normal's angle), and an observation
+  a ``BetweenFactorPose2`` with the same kind of information: the wall's angle in the base
+  frame and the point's distance from the observed line (``wall_prior``, ``wall_between``,
+  ``heading_prior``);
+* ``custom``: Python ``CustomFactor``s on the (alpha, r) model itself (``line_error``), the
+  reference the built-in form is tested against. gtsam's binding hands each call a copy of the
+  whole ``Values``, so an optimisation costs the square of the graph's size (1,200 keyframes:
+  over a second for the batch, against about 20 ms built in; ``make bench``).
 * a measured position (a door passage, ``navigation.behaviours.DoorPass.fix``): a
   ``PoseTranslationPrior2D``.
 
@@ -54,6 +70,12 @@ class GraphConfig(StrictModel):
     enabled: bool = Field(True, description="build and optimise the pose graph")
     keyframe_m: float = Field(0.2, gt=0, description="a keyframe every this much travel [m]")
     keyframe_deg: float = Field(10.0, gt=0, description="... or this much turn [deg]")
+    factors: Literal["builtin", "custom"] = Field(
+        "builtin",
+        description="line factors as gtsam's PriorFactorPose2 / BetweenFactorPose2 with the "
+        "line's information (fast), or as Python CustomFactors on the (alpha, r) model (the "
+        "reference; slow on large graphs)",
+    )
     robust: Literal["huber", "cauchy", "none"] = Field("huber", description="line-factor kernel")
     huber_k: float = Field(1.345, gt=0)
     cauchy_k: float = Field(2.3849, gt=0)
@@ -103,6 +125,92 @@ def _pose(values, key) -> np.ndarray:
     return np.array([p.x(), p.y(), p.theta()])
 
 
+# The built-in form. A line fixes two of the three directions of a pose (or of a wall point
+# relative to a pose); the third gets this sigma, so that the information matrix is regular
+# and the position along the wall is left to the other factors.
+SLIDE_SIGMA_M = 100.0
+
+
+def _information(J: np.ndarray, cov: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Information (3 x 3) of an error whose constrained part is ``J e`` (2 x 3, covariance
+    ``cov``) and whose direction ``free`` is all but unconstrained."""
+    info = J.T @ np.linalg.inv(cov) @ J + np.outer(free, free) / SLIDE_SIGMA_M**2
+    return 0.5 * (info + info.T)
+
+
+def wall_prior(pose: np.ndarray, wall: MapLine, obs: Line) -> tuple[gtsam.Pose2, np.ndarray]:
+    """A line seen from ``pose`` (the estimate) matched to the fixed wall ``wall``, as a prior
+    on the pose: (prior pose, information in gtsam's local coordinates of the prior).
+
+    The line says theta = alpha - alpha_b (+ pi from behind the wall's normal) and n . p = r -
+    s r_b (s = +1 on the side of the F0 origin). The prior sits on that heading and on the
+    estimate's projection onto that line of positions; its error's normal component u . e_xy
+    (u: the wall normal in the prior's frame) and theta get the line's covariance, mapped by
+    d(theta, n . p)/d(alpha_b, r_b) = diag(-1, -s)."""
+    c, s_ = math.cos(wall.alpha), math.sin(wall.alpha)
+    side = 1.0 if wall.r - (pose[0] * c + pose[1] * s_) >= 0.0 else -1.0
+    theta = wrap_angle(wall.alpha - obs.alpha + (0.0 if side > 0 else math.pi))
+    d = wall.r - side * obs.r
+    n = np.array([c, s_])
+    p0 = pose[:2] + (d - float(n @ pose[:2])) * n
+    u = np.array([math.cos(wall.alpha - theta), math.sin(wall.alpha - theta)])
+    J = np.array([[0.0, 0.0, 1.0], [u[0], u[1], 0.0]])  # (theta, normal offset) from e
+    D = np.diag([1.0, side])  # (alpha_b, r_b) noise -> (e_theta, normal offset) noise
+    info = _information(J, D @ obs.cov @ D, np.array([-u[1], u[0], 0.0]))
+    return gtsam.Pose2(p0[0], p0[1], theta), info
+
+
+def heading_prior(pose: np.ndarray, axis: float, obs: Line) -> tuple[gtsam.Pose2, np.ndarray]:
+    """A line along the F0 axis ``axis`` seen from ``pose``: a prior on theta = axis - alpha_b
+    with the line's alpha variance, almost none on the position."""
+    info = np.diag([SLIDE_SIGMA_M**-2, SLIDE_SIGMA_M**-2, 1.0 / obs.cov[0, 0]])
+    return gtsam.Pose2(pose[0], pose[1], wrap_angle(axis - obs.alpha)), info
+
+
+def landmark_pose(wall: MapLine) -> gtsam.Pose2:
+    """A wall as a landmark: a point of it (the middle of its seen stretch, else the foot of
+    its normal) and the angle of its normal."""
+    c, s_ = math.cos(wall.alpha), math.sin(wall.alpha)
+    t = 0.0 if wall.t0 is None or wall.t1 is None else 0.5 * (wall.t0 + wall.t1)
+    return gtsam.Pose2(wall.r * c - t * s_, wall.r * s_ + t * c, wall.alpha)
+
+
+def landmark_wall(w: gtsam.Pose2, like: MapLine) -> MapLine:
+    """The (alpha, r) wall of landmark ``w``, with ``like``'s name, stretch, facing and cov."""
+    alpha, r, facing = w.theta(), math.cos(w.theta()) * w.x() + math.sin(w.theta()) * w.y(), 1
+    if r < 0.0:  # only if the wall crossed the F0 origin: keep r >= 0
+        alpha, r, facing = wrap_angle(alpha + math.pi), -r, -1
+    return MapLine(alpha, r, like.name, like.t0, like.t1, facing * like.facing, like.cov)
+
+
+def wall_between(pose: np.ndarray, w: gtsam.Pose2, obs: Line) -> tuple[gtsam.Pose2, np.ndarray]:
+    """A line seen from ``pose`` matched to landmark ``w`` (both estimates), as the measured
+    pose of the landmark in the base frame: (measurement, information in its local
+    coordinates).
+
+    The measurement's angle is the wall normal's in the base frame, alpha_b (- pi from behind
+    the normal); its position is the point of the observed line level with the landmark's
+    point (anchor t along the line), so that its error's x component is the landmark point's
+    distance from the observed line: e_x = s (t d alpha_b - d r_b), e_theta = -d alpha_b; y,
+    along the wall, is free."""
+    c, s_ = math.cos(pose[2]), math.sin(pose[2])
+    q = np.array([w.x() - pose[0], w.y() - pose[1]])
+    q = np.array([c * q[0] + s_ * q[1], -s_ * q[0] + c * q[1]])  # the point, base frame
+    na = np.array([math.cos(obs.alpha), math.sin(obs.alpha)])
+    # The wall normal (direction of w's x axis) seen in the base frame is alpha - theta; the
+    # observed normal points from the robot to the wall, alpha_b: they agree on the F0
+    # origin's side (s = +1) and are opposite behind it.
+    side = 1.0 if math.cos(wrap_angle(w.theta() - pose[2] - obs.alpha)) >= 0.0 else -1.0
+    theta = wrap_angle(obs.alpha + (0.0 if side > 0 else math.pi))
+    da = np.array([-na[1], na[0]])
+    t = float(da @ q)
+    z = obs.r * na + t * da
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # (normal offset, theta) from e
+    D = np.array([[side * t, -side], [-1.0, 0.0]])  # (alpha_b, r_b) noise -> those
+    info = _information(J, D @ obs.cov @ D.T, np.array([0.0, 1.0, 0.0]))
+    return gtsam.Pose2(z[0], z[1], theta), info
+
+
 @dataclass
 class GraphResult:
     key_steps: np.ndarray  # (K,) control step of each keyframe
@@ -131,6 +239,7 @@ class PoseGraph:
         self._new_v = gtsam.Values()
         self.key_steps: list[int] = []
         self.landmarks: set[int] = set()
+        self._landmark0: dict[int, gtsam.Pose2] = {}  # built-in form: each landmark's first value
         self._rel = np.zeros(3)
         self._rel_cov = np.zeros((3, 3))
         self._isam_s: list[float] = []
@@ -222,13 +331,14 @@ class PoseGraph:
         made = {id(obs) for obs, _ in added}
         # A line that made a wall: its wall factor says it all (no heading factor besides).
         headings = [(obs, axis) for obs, axis in headings if id(obs) not in made]
+        pose = np.asarray(guess_f0, dtype=float)
         for obs, j in added:  # a new wall and the line that found it: kept in every round
             self._new_landmark(j, line_map[j])
-            self._add(self._line_factor(i, obs, j, line_map[j]))
+            self._add(self._line_factor(i, pose, obs, j, line_map[j]))
         for obs, j in fused:
-            self._add(self._line_factor(i, obs, j, line_map[j]), base=False)
+            self._add(self._line_factor(i, pose, obs, j, line_map[j]), base=False)
         for obs, axis in headings:
-            self._add(self._heading_factor(i, obs, axis), base=False)
+            self._add(self._heading_factor(i, pose, obs, axis), base=False)
         self.n_line += len(fused) + len(added)
         self.n_heading += len(headings)
         if fix is not None:  # a translation prior (F0 axes; gtsam's error is in the world)
@@ -253,15 +363,49 @@ class PoseGraph:
         if j in self.landmarks:
             return
         self.landmarks.add(j)
-        v = np.array([wall.alpha, wall.r])
+        axis = round(wall.alpha / (math.pi / 2)) * (math.pi / 2)
+        snapped = abs(wrap_angle(wall.alpha - axis)) < 1e-9  # along an F0 axis: a prior on it
+        sigma_a = math.radians(self.cfg.wall_axis_sigma_deg)
+        if self.cfg.factors == "builtin":
+            v = landmark_pose(wall)
+            self._landmark0[j] = v
+            prior = gtsam.PriorFactorPose2(
+                L(j), v, self._info_noise(np.diag([SLIDE_SIGMA_M**-2] * 2 + [sigma_a**-2]), False)
+            )
+        else:
+            v = np.array([wall.alpha, wall.r])
+            prior = gtsam.PriorFactorVector(
+                L(j), v, gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma_a, 100.0]))
+            )
         self.initial.insert(L(j), v)
         self._new_v.insert(L(j), v)
-        axis = round(wall.alpha / (math.pi / 2)) * (math.pi / 2)
-        if abs(wrap_angle(wall.alpha - axis)) < 1e-9:  # snapped to an F0 axis
-            sig = np.array([math.radians(self.cfg.wall_axis_sigma_deg), 100.0])
-            self._add(gtsam.PriorFactorVector(L(j), v, gtsam.noiseModel.Diagonal.Sigmas(sig)))
+        if snapped:
+            self._add(prior)
 
-    def _line_factor(self, i: int, obs: Line, j: int, wall: MapLine):
+    def _info_noise(self, info: np.ndarray, robust: bool):
+        base = gtsam.noiseModel.Gaussian.Information(info)
+        if robust and self._kernel is not None:
+            return gtsam.noiseModel.Robust.Create(self._kernel, base)
+        return base
+
+    def _landmark(self, values, j: int, like: MapLine) -> MapLine:
+        """Landmark ``j``'s wall in ``values``."""
+        if self.cfg.factors == "builtin":
+            return landmark_wall(values.atPose2(L(j)), like)
+        a, r = values.atVector(L(j))
+        return MapLine(a, r, like.name, like.t0, like.t1, like.facing, like.cov)
+
+    def _line_factor(self, i: int, pose, obs: Line, j: int, wall: MapLine, values=None):
+        """The factor of line ``obs`` seen from keyframe ``i`` (estimate ``pose``) matched to
+        wall ``j`` (a landmark's estimate is taken from ``values`` if given)."""
+        if self.cfg.factors == "builtin":
+            if wall.cov is None:  # a wall with a fixed (alpha, r): unary
+                prior, info = wall_prior(pose, wall, obs)
+                return gtsam.PriorFactorPose2(X(i), prior, self._info_noise(info, True))
+            self._new_landmark(j, wall)
+            w = self._landmark0[j] if values is None else values.atPose2(L(j))
+            z, info = wall_between(pose, w, obs)
+            return gtsam.BetweenFactorPose2(X(i), L(j), z, self._info_noise(info, True))
         noise = self._noise(obs.cov, True)
         if wall.cov is None:  # a wall with a fixed (alpha, r): unary
             fixed = MapLine(wall.alpha, wall.r, facing=wall.facing)
@@ -285,7 +429,10 @@ class PoseGraph:
 
         return gtsam.CustomFactor(noise, [X(i), L(j)], binary)
 
-    def _heading_factor(self, i: int, obs: Line, axis: float):
+    def _heading_factor(self, i: int, pose, obs: Line, axis: float):
+        if self.cfg.factors == "builtin":
+            prior, info = heading_prior(pose, axis, obs)
+            return gtsam.PriorFactorPose2(X(i), prior, self._info_noise(info, True))
         noise = self._noise(obs.cov[:1, :1], True)
 
         def heading(this, values, H, obs=obs, axis=axis):
@@ -324,8 +471,7 @@ class PoseGraph:
             if m.cov is not None:
                 if j not in self.landmarks:
                     continue  # a wall the graph never saw
-                a, r = values.atVector(L(j))
-                m = MapLine(a, r, m.name, m.t0, m.t1, m.facing, m.cov)
+                m = self._landmark(values, j, m)
             walls.append((j, m))
         gate_a = math.radians(self.cfg.reassociate_gate_deg)
         margin = self.cfg.reassociate_margin_m
@@ -352,7 +498,7 @@ class PoseGraph:
                         continue
                 fits.append((j, m))
             if len(fits) == 1:
-                graph.add(self._line_factor(i, obs, *fits[0]))
+                graph.add(self._line_factor(i, pose, obs, *fits[0], values=values))
                 n_wall += 1
                 continue
             if self.cfg.reassociate_headings:
@@ -361,7 +507,7 @@ class PoseGraph:
                 if abs(wrap_angle(obs.alpha + pose[2] - axis)) > gate_a:
                     axis = None
             if axis is not None:
-                graph.add(self._heading_factor(i, obs, axis))
+                graph.add(self._heading_factor(i, pose, obs, axis))
                 n_head += 1
         return graph, n_wall, n_head
 

@@ -1,4 +1,5 @@
-"""Pose graph: the line factor's Jacobians, the robust kernel, iSAM2 against the batch."""
+"""Pose graph: the line factor's Jacobians, the built-in factors against the CustomFactor
+reference, the robust kernel, iSAM2 against the batch."""
 
 from __future__ import annotations
 
@@ -6,12 +7,22 @@ import math
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import X
+import pytest
+from gtsam.symbol_shorthand import L, X
 
 from slam.ekf import MapLine, predict_line
 from slam.lines import Line
 from slam.odometry import OdometryConfig, propagate
-from slam.posegraph import GraphConfig, PoseGraph, line_error
+from slam.posegraph import (
+    GraphConfig,
+    PoseGraph,
+    heading_prior,
+    landmark_pose,
+    landmark_wall,
+    line_error,
+    wall_between,
+    wall_prior,
+)
 
 WALLS = [MapLine(-math.pi / 2, 0.0, facing=1), MapLine(math.pi, 0.0, facing=1)]  # F0 walls
 
@@ -50,13 +61,95 @@ def test_line_factor_jacobians_match_finite_differences_on_the_manifold():
         np.testing.assert_allclose(Hw, num_w, atol=1e-5)
 
 
-def _square_run(robot, bogus: bool, robust: str, seed: int = 0):
+def _mahalanobis_custom(pose, wall, obs) -> float:
+    e, _, _ = line_error(pose, wall, obs)
+    return float(e @ np.linalg.solve(obs.cov, e))
+
+
+def _mahalanobis_builtin(factor, values) -> float:
+    return 2.0 * factor.error(values)  # a Gaussian noise model: 0.5 |e|^2_Sigma
+
+
+def _cases(seed: int, scale: float, n: int = 40):
+    """Random estimates, walls (either side of them), observations with ``scale`` times their
+    noise, and poses ``scale`` x (2 cm, 0.5 deg) away."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        est = np.array([rng.uniform(0.5, 5), rng.uniform(0.5, 4), rng.uniform(-np.pi, np.pi)])
+        wall = MapLine(rng.uniform(-np.pi, np.pi), rng.uniform(0.5, 6.0), t0=-1.0, t1=2.0)
+        z, _ = predict_line(est, wall)
+        a, b = math.radians(rng.uniform(0.5, 2)), rng.uniform(0.005, 0.02)
+        rho = rng.uniform(-0.8, 0.8)
+        cov = np.array([[a * a, rho * a * b], [rho * a * b, b * b]])
+        noise = scale * rng.multivariate_normal(np.zeros(2), cov)
+        obs = Line(z[0] + noise[0], z[1] + noise[1], cov, 40, -0.5, 0.5)
+        step = scale * np.array([*rng.normal(0, 0.02, 2), rng.normal(0, math.radians(0.5))])
+        moved = MapLine(
+            wall.alpha + scale * rng.normal(0, 0.01),
+            wall.r + scale * rng.normal(0, 0.02),
+            t0=-1.0,
+            t1=2.0,
+        )
+        yield est, wall, obs, est + step, moved
+
+
+# The built-in factors and the (alpha, r) model agree to first order: with residuals and
+# offsets at 2 % of their sigmas the whitened norms agree within 1 %, at 20 % within 10 %. The
+# rest is second order: Pose2's chart couples the heading error phi and the offset a along the
+# wall by a phi / 2, and a landmark's point t along the wall from the robot's foot sits
+# t phi^2 / 2 off the line through the foot (t = 3 m, phi = 1 deg: 0.5 mm).
+FIRST_ORDER = pytest.mark.parametrize("scale, rel", [(0.02, 0.01), (0.2, 0.1)])
+
+
+@FIRST_ORDER
+def test_builtin_wall_prior_is_the_line_measurement_to_first_order(scale, rel):
+    for est, wall, obs, near, _ in _cases(1, scale):
+        prior, info = wall_prior(est, wall, obs)
+        f = gtsam.PriorFactorPose2(X(0), prior, gtsam.noiseModel.Gaussian.Information(info))
+        for pose in (est, near):
+            v = gtsam.Values()
+            v.insert(X(0), gtsam.Pose2(*pose))
+            ref = math.sqrt(_mahalanobis_custom(pose, wall, obs))
+            got = math.sqrt(_mahalanobis_builtin(f, v))
+            assert got == pytest.approx(ref, rel=rel, abs=1e-3)
+
+
+@FIRST_ORDER
+def test_builtin_wall_between_is_the_line_measurement_to_first_order(scale, rel):
+    for est, wall, obs, near, moved in _cases(2, scale):
+        z, info = wall_between(est, landmark_pose(wall), obs)
+        f = gtsam.BetweenFactorPose2(X(0), 1, z, gtsam.noiseModel.Gaussian.Information(info))
+        for pose, w in ((est, wall), (near, wall), (near, moved)):
+            v = gtsam.Values()
+            v.insert(X(0), gtsam.Pose2(*pose))
+            v.insert(1, landmark_pose(w))
+            ref = math.sqrt(_mahalanobis_custom(pose, w, obs))
+            got = math.sqrt(_mahalanobis_builtin(f, v))
+            assert got == pytest.approx(ref, rel=rel, abs=1e-3)
+        back = landmark_wall(landmark_pose(wall), wall)
+        assert (back.alpha, back.r) == pytest.approx((wall.alpha, wall.r), abs=1e-12)
+
+
+def test_builtin_heading_prior_is_the_heading_measurement():
+    for est, _, obs, near, _ in _cases(3, 1.0):
+        axis = math.pi / 2
+        prior, info = heading_prior(est, axis, obs)
+        f = gtsam.PriorFactorPose2(X(0), prior, gtsam.noiseModel.Gaussian.Information(info))
+        v = gtsam.Values()
+        v.insert(X(0), gtsam.Pose2(*near))
+        e = math.remainder(axis - near[2] - obs.alpha, 2 * math.pi)
+        assert _mahalanobis_builtin(f, v) == pytest.approx(
+            e * e / obs.cov[0, 0], rel=1e-3, abs=1e-3
+        )
+
+
+def _square_run(robot, bogus: bool, robust: str, seed: int = 0, factors: str = "builtin"):
     """Drive 3 m along the F0 x-axis wall (y0 = 0) 1 m away, turn left on the spot, drive 3 m
     along +y 4 m from the y-axis wall (x0 = 0), with noisy wheels; every keyframe sees the wall
     it drives along. With ``bogus`` one observation on the first leg is 0.5 m off."""
     rng = np.random.default_rng(seed)
     odo = OdometryConfig(k_r_m=1e-4, k_l_m=1e-4)
-    graph = PoseGraph(GraphConfig(robust=robust), robot, odo)
+    graph = PoseGraph(GraphConfig(robust=robust, factors=factors), robot, odo)
     pose = np.array([1.0, 1.0, 0.0])
     truth = [pose]
     graph.start(0, pose, np.diag([1e-4, 1e-4, 1e-4]))
@@ -83,11 +176,12 @@ def _distance_to_walls_error(res) -> float:
     return float(np.sqrt(np.mean((p[:, 1] - 1.0) ** 2)))
 
 
-def test_the_robust_kernel_keeps_a_bogus_line_from_pulling_the_trajectory(robot):
-    clean, _ = _square_run(robot, bogus=False, robust="huber")
-    gauss, _ = _square_run(robot, bogus=True, robust="none")
-    huber, _ = _square_run(robot, bogus=True, robust="huber")
-    cauchy, _ = _square_run(robot, bogus=True, robust="cauchy")
+@pytest.mark.parametrize("factors", ["builtin", "custom"])
+def test_the_robust_kernel_keeps_a_bogus_line_from_pulling_the_trajectory(robot, factors):
+    clean, _ = _square_run(robot, bogus=False, robust="huber", factors=factors)
+    gauss, _ = _square_run(robot, bogus=True, robust="none", factors=factors)
+    huber, _ = _square_run(robot, bogus=True, robust="huber", factors=factors)
+    cauchy, _ = _square_run(robot, bogus=True, robust="cauchy", factors=factors)
     e_clean, e_gauss = _distance_to_walls_error(clean), _distance_to_walls_error(gauss)
     e_huber, e_cauchy = _distance_to_walls_error(huber), _distance_to_walls_error(cauchy)
     assert e_clean < 0.01
@@ -96,8 +190,9 @@ def test_the_robust_kernel_keeps_a_bogus_line_from_pulling_the_trajectory(robot)
     assert e_cauchy < 0.1 * e_gauss
 
 
-def test_isam2_and_the_batch_agree_and_marginals_are_positive_definite(robot):
-    res, _ = _square_run(robot, bogus=False, robust="huber", seed=3)
+@pytest.mark.parametrize("factors", ["builtin", "custom"])
+def test_isam2_and_the_batch_agree_and_marginals_are_positive_definite(robot, factors):
+    res, _ = _square_run(robot, bogus=False, robust="huber", seed=3, factors=factors)
     np.testing.assert_allclose(res.online[:, :2], res.optimised[:, :2], atol=2e-3)
     assert np.all(np.linalg.eigvalsh(res.cov) > 0)
     assert res.stats["keyframes"] == len(res.key_steps)
@@ -113,3 +208,65 @@ def test_the_first_keyframe_holds_the_prior(robot):
     np.testing.assert_allclose(res.optimised[0], [1.0, 2.0, 0.5], atol=1e-9)
     np.testing.assert_allclose(res.cov[0], np.diag([0.01, 0.02, 0.03]), rtol=1e-6, atol=1e-12)
     assert graph.isam.calculateEstimatePose2(X(0)).x() == 1.0
+
+
+def _laps(robot, factors: str, n: int = 240):
+    """Laps 1 m inside an 8 x 6 m room seeing the nearest wall at every keyframe: two walls
+    fixed (the F0 pair), two found on the way (landmarks; the one at y = 6 snapped)."""
+    rng = np.random.default_rng(5)
+    odo = OdometryConfig(k_r_m=4e-5, k_l_m=4e-5)
+    lm = np.diag([1e-4, 1e-3])
+    walls = [*WALLS, MapLine(math.pi / 2, 6.0, cov=lm), MapLine(0.05, 8.0, cov=lm)]
+    observed = [*WALLS, MapLine(math.pi / 2, 6.0), MapLine(0.0, 8.0)]  # the room's true walls
+    graph = PoseGraph(GraphConfig(factors=factors, reassociate_gates_m=[]), robot, odo)
+    pose = np.array([1.0, 1.0, 0.0])
+    graph.start(0, pose, np.diag([1e-4, 1e-4, 1e-4]))
+    corners, leg, seen, truth, dead = (
+        [(7.0, 1.0), (7.0, 5.0), (1.0, 5.0), (1.0, 1.0)],
+        0,
+        set(),
+        [pose],
+        [pose],
+    )
+    for k in range(1, n):
+        tx, ty = corners[leg]
+        dist = math.hypot(tx - pose[0], ty - pose[1])
+        dth = math.remainder(math.atan2(ty - pose[1], tx - pose[0]) - pose[2], 2 * math.pi)
+        if dist < 0.15:
+            leg = (leg + 1) % 4
+        ds = min(0.2, dist)
+        ds_r, ds_l = ds + 0.5 * robot.track_m * dth, ds - 0.5 * robot.track_m * dth
+        pose, _, _ = propagate(pose, ds_r, ds_l, robot.track_m, robot.axle_offset_m, odo)
+        noisy = (ds_r + rng.normal(0, 0.003), ds_l + rng.normal(0, 0.003))
+        dead.append(propagate(dead[-1], *noisy, robot.track_m, robot.axle_offset_m, odo)[0])
+        j = int(np.argmin([abs(predict_line(pose, m)[0][1]) for m in observed]))
+        z, _ = predict_line(pose, observed[j])
+        cov = np.diag([math.radians(1.0) ** 2, 0.01**2])
+        obs = Line(z[0] + rng.normal(0, 0.017), z[1] + rng.normal(0, 0.01), cov, 40, -0.5, 0.5)
+        new = walls[j].cov is not None and j not in seen
+        seen.add(j)
+        fused, added = ([], [(obs, j)]) if new else ([(obs, j)], [])
+        graph.step(k, *noisy, dead[-1], fused, [], added, walls)
+        truth.append(pose)
+    return graph, graph.finish(), np.array(truth), np.array(dead)
+
+
+def test_builtin_and_custom_factors_give_the_same_smoothed_laps_and_walls(robot):
+    g_b, builtin, truth, dead = _laps(robot, "builtin")
+    _, custom, _, _ = _laps(robot, "custom")
+
+    def err(res):
+        d = res.optimised[:, :2] - truth[res.key_steps, :2]
+        return float(np.sqrt(np.mean(np.sum(d**2, 1))))
+
+    dead_err = float(np.sqrt(np.mean(np.sum((dead[:, :2] - truth[:, :2]) ** 2, 1))))
+    assert err(builtin) < 0.2 * dead_err  # measured: 0.6 cm against 19 cm
+    # measured: 1.5 mm and 0.16 deg apart at most (second-order terms, see FIRST_ORDER)
+    np.testing.assert_allclose(builtin.optimised[:, :2], custom.optimised[:, :2], atol=2e-3)
+    np.testing.assert_allclose(
+        builtin.optimised[:, 2], custom.optimised[:, 2], atol=math.radians(0.25)
+    )
+    assert err(builtin) < 1.1 * err(custom)
+    est_b = g_b.isam.calculateEstimate()
+    x8 = landmark_wall(est_b.atPose2(L(3)), MapLine(0.0, 8.0))
+    assert (x8.alpha, x8.r) == pytest.approx((0.0, 8.0), abs=0.02)  # started at 0.05 rad
