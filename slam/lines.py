@@ -172,3 +172,82 @@ def line_in_frame(line: Line, pose: np.ndarray) -> tuple[float, float]:
     if r < 0:
         return wrap_angle(alpha + math.pi), -r
     return wrap_angle(alpha), r
+
+
+def fit_lines(pts: np.ndarray, cov: np.ndarray | None, pieces: list[np.ndarray]) -> list[Line]:
+    """``fit_line`` on each of ``pieces`` (index arrays into ``pts``, each of >= 2 points), all
+    at once: every per-point quantity is computed for all pieces together and summed piece by
+    piece with ``np.add.reduceat``. The same fit, to rounding (tests); for one piece
+    ``fit_line`` is faster."""
+    if not pieces:
+        return []
+    pts = np.asarray(pts, dtype=float)
+    n_pts = np.array([len(p) for p in pieces])
+    if n_pts.min() < 2:
+        raise ValueError("a line needs at least 2 points")
+    idx = np.concatenate(pieces)
+    start = np.concatenate([[0], np.cumsum(n_pts)[:-1]])
+    seg = np.repeat(np.arange(len(pieces)), n_pts)  # piece of each gathered point
+
+    def total(v):
+        return np.add.reduceat(v, start, axis=-1)
+
+    x, y = pts[idx, 0], pts[idx, 1]
+    if cov is None:  # as fit_line: unit weights, 1 cm isotropic for the covariance
+        p = t = np.full(len(idx), 1e-4)
+        o = np.zeros(len(idx))
+    else:
+        c = np.asarray(cov, dtype=float)[idx]
+        p, o, t = c[:, 0, 0], 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1]
+
+    def moments(w):
+        W, sx, sy = total(np.stack([w, w * x, w * y]))
+        mx, my = sx / W, sy / W
+        dx, dy = x - mx[seg], y - my[seg]
+        wdx, wdy = w * dx, w * dy
+        sxx, sxy, syy = total(np.stack([wdx * dx, wdx * dy, wdy * dy]))
+        alpha = 0.5 * np.arctan2(-2.0 * sxy, syy - sxx)
+        r = mx * np.cos(alpha) + my * np.sin(alpha)
+        flip = r < 0
+        r, alpha = np.where(flip, -r, r), np.where(flip, alpha + math.pi, alpha)
+        alpha = np.remainder(alpha + math.pi, 2 * math.pi) - math.pi  # wrap_angle
+        return W, mx, my, dx, dy, sxx, syy, sxy, alpha, r
+
+    w = np.ones(len(idx))
+    W, mx, my, dx, dy, sxx, syy, sxy, alpha, r = moments(w)
+    if cov is not None:  # refined weights 1 / (n^T Sigma_i n): each point's variance across
+        n0, n1 = np.cos(alpha)[seg], np.sin(alpha)[seg]
+        w = 1.0 / np.maximum(p * n0 * n0 + 2.0 * o * n0 * n1 + t * n1 * n1, 1e-12)
+        W, mx, my, dx, dy, sxx, syy, sxy, alpha, r = moments(w)
+    # Covariance: sum over the points of J_i Sigma_i J_i^T, J_i = d(alpha, r)/d(x_i, y_i).
+    num, den = -2.0 * sxy, syy - sxx
+    q = num * num + den * den
+    da_dnum, da_dden = (0.5 * den / q)[seg], (-0.5 * num / q)[seg]
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    a = da_dnum * (-2.0 * w * dy) + da_dden * (-2.0 * w * dx)  # d alpha / d x_i
+    b = da_dnum * (-2.0 * w * dx) + da_dden * (2.0 * w * dy)  # d alpha / d y_i
+    lever = (-mx * sa + my * ca)[seg]
+    c = w * (ca / W)[seg] + lever * a  # d r / d x_i
+    d = w * (sa / W)[seg] + lever * b  # d r / d y_i
+    c00, c01, c11 = total(
+        np.stack(
+            [
+                a * a * p + 2.0 * a * b * o + b * b * t,
+                a * c * p + (a * d + b * c) * o + b * d * t,
+                c * c * p + 2.0 * c * d * o + d * d * t,
+            ]
+        )
+    )
+    along = x * -sa[seg] + y * ca[seg]
+    t0, t1 = np.minimum.reduceat(along, start), np.maximum.reduceat(along, start)
+    return [
+        Line(
+            float(alpha[k]),
+            float(r[k]),
+            np.array([[c00[k], c01[k]], [c01[k], c11[k]]]),
+            int(n_pts[k]),
+            float(t0[k]),
+            float(t1[k]),
+        )
+        for k in range(len(pieces))
+    ]

@@ -21,7 +21,7 @@ from pydantic import Field
 
 from sim.geometry import wrap_angle
 from sim.strict import StrictModel
-from slam.lines import Line, fit_line
+from slam.lines import Line, fit_line, fit_lines
 
 
 class SegmentConfig(StrictModel):
@@ -127,7 +127,8 @@ def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig)
             stack.extend([(lo, cut), (cut, hi)])
         else:
             pieces.append(np.arange(lo, hi))
-    segments = [Segment(_fit(pts, cov, idx), idx) for idx in pieces]
+    lines = fit_lines(pts, cov, pieces)  # every piece in one pass
+    segments = [Segment(line, idx) for line, idx in zip(lines, pieces, strict=True)]
     merged = merge_collinear(pts, cov, segments, cfg)
     return [s for s in merged if _accept(s.line, cfg)]
 

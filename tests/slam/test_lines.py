@@ -1,4 +1,5 @@
-"""Line fitting: the book's fixture, covariance against Monte Carlo, invariances."""
+"""Line fitting: the book's fixture, covariance against Monte Carlo, invariances, the batched
+fit against the single one."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from slam.lines import fit_line, fit_line_cartesian, line_in_frame, polar_to_points
+from slam.lines import fit_line, fit_line_cartesian, fit_lines, line_in_frame, polar_to_points
 
 # Siegwart & Nourbakhsh, Table 4.2: 17 points at theta = 0, 5, ..., 80 deg.
 RHO = np.array(
@@ -79,6 +80,27 @@ def test_fit_is_invariant_to_rigid_motion(dx, dy, rot):
     assert moved.r == pytest.approx(want[1], abs=1e-9)
     # Alpha's variance does not move; r's does with the lever arm, so compare the angle only.
     assert moved.cov[0, 0] == pytest.approx(base.cov[0, 0], rel=1e-6)
+
+
+@given(
+    cuts=st.lists(st.integers(0, 16), min_size=2, max_size=8),
+    weighted=st.booleans(),
+    seed=st.integers(0, 2**16),
+)
+def test_fit_lines_is_fit_line_on_each_piece(cuts, weighted, seed):
+    rng = np.random.default_rng(seed)
+    pts, cov = polar_to_points(RHO, THETA, rng.uniform(0.005, 0.02, 17), math.radians(0.5))
+    pieces = [
+        np.arange(min(a, b), max(a, b) + 1) for a, b in zip(cuts[::2], cuts[1::2], strict=False)
+    ]
+    pieces = [p for p in pieces if len(p) >= 2] + [rng.permutation(17)[:5]]  # any index set
+    cov = cov if weighted else None
+    for got, want in zip(fit_lines(pts, cov, pieces), pieces, strict=True):
+        ref = fit_line(pts[want], None if cov is None else cov[want])
+        assert got.alpha == pytest.approx(ref.alpha, abs=1e-9)
+        assert (got.r, got.t0, got.t1) == pytest.approx((ref.r, ref.t0, ref.t1), abs=1e-9)
+        np.testing.assert_allclose(got.cov, ref.cov, rtol=1e-7, atol=1e-15)
+        assert got.n_points == ref.n_points
 
 
 def test_cartesian_regression_is_biased_on_steep_noisy_lines():
