@@ -8,7 +8,7 @@
 * `.rrd` size per simulated minute with the default logging. Target: <= 2 MB/min.
 * Scaling: the tour driven 1, 2 and 4 times in a row (one bootstrap), each in a fresh process:
   wall time per simulated second should stay within 10 % of the single tour's, and the peak
-  RSS flat; then a one-hour mission (15 tours) without `.rrd`, whose peak RSS must stay under
+  RSS flat; then a one-hour mission (20 tours) without `.rrd`, whose peak RSS must stay under
   400 MB.
 """
 
@@ -39,7 +39,7 @@ from slam.logger import RerunLogger
 
 TARGET_RTF, TARGET_RTF_RRD, TARGET_MB_PER_MIN, TARGET_RSS_MB = 100.0, 50.0, 2.0, 400.0
 LAPS = (1, 2, 4)
-HOUR_LAPS = 15  # 15 tours: 45-55 simulated minutes (the laps differ in length)
+HOUR_LAPS = 20  # 20 tours: about an hour simulated (the laps differ in length)
 
 
 def _ok(good: bool) -> str:

@@ -14,7 +14,9 @@ sits on the pose it was measured from). Factors:
   of a known map), a binary one to a landmark for a wall found during the run. Snapped walls
   (indoor walls along the F0 axes) have a prior on their angle;
 * a line fused only for its heading (it matched no wall, its direction is the nearest F0 axis):
-  a unary 1-dof factor on theta.
+  a unary 1-dof factor on theta;
+* a measured position (a door passage, ``navigation.behaviours.DoorPass.fix``): a
+  ``PoseTranslationPrior2D``.
 
 Line factors come in two forms (``GraphConfig.factors``), the same measurement to first order:
 
@@ -30,16 +32,19 @@ Line factors come in two forms (``GraphConfig.factors``), the same measurement t
 * ``custom``: Python ``CustomFactor``s on the (alpha, r) model itself (``line_error``), the
   reference the built-in form is tested against. gtsam's binding hands each call a copy of the
   whole ``Values``, so an optimisation costs the square of the graph's size (1,200 keyframes:
-  over a second for the batch, against about 20 ms built in; ``make bench``).
-* a measured position (a door passage, ``navigation.behaviours.DoorPass.fix``): a
-  ``PoseTranslationPrior2D``.
+  over a second for the batch, against about 35 ms built in; ``make bench``).
 
 Line factors use a robust kernel (Huber by default, Cauchy as an option). The measurement
 model and its Jacobian are the EKF's (``slam.ekf.predict_line``); gtsam wants the Jacobian in
 the pose's local (body) coordinates, H = J_world blockdiag(R(theta), 1).
 
-iSAM2 runs online (only the new factors and values go into each update); at the end a
-Levenberg-Marquardt batch optimisation starts from the iSAM2 estimate. Then every long line of
+iSAM2 runs online (only the new factors and values go into each update), in windows of
+``isam2_window_keyframes``: gtsam 4.3.0's update walks the whole Bayes tree every time (the
+update took 0.03 ms at the start of a 6,000-keyframe chain and 0.64 ms at its end; upstream
+gtsam#2800 removes the walk), so when a window is full a fresh iSAM2 starts from the newest
+keyframe and the landmarks, each with its estimate and marginal covariance as a prior, and the
+older keyframes keep their last estimates. At the end a Levenberg-Marquardt batch over the
+whole graph starts from those estimates. Then every long line of
 the run is paired again with the map walls from the smoothed poses (``reassociate``: gates on
 r that shrink round by round, 0.6, 0.3 and 0.15 m, and 5 deg on alpha; one wall or none) and
 the graph is optimised again after each round: the EKF's gate, drawn around a drifted
@@ -81,6 +86,13 @@ class GraphConfig(StrictModel):
     cauchy_k: float = Field(2.3849, gt=0)
     relinearize_threshold: float = Field(0.1, gt=0)
     relinearize_skip: int = Field(1, ge=1)
+    isam2_window_keyframes: int = Field(
+        500,
+        ge=0,
+        description="start a fresh iSAM2 every this many keyframes, from the newest one and the "
+        "landmarks with their marginals, so that an update costs the same after an hour "
+        "(0: one iSAM2 for the whole run)",
+    )
     wall_axis_sigma_deg: float = Field(
         0.25, gt=0, description="prior on the angle of walls snapped to the F0 axes"
     )
@@ -218,6 +230,7 @@ class GraphResult:
     optimised: np.ndarray  # (K, 3) after the batch optimisation
     cov: np.ndarray  # (K, 3, 3) marginal covariances, F0 axes (NaN if not computed)
     stats: dict = field(default_factory=dict)
+    walls: dict[int, tuple[float, float]] = field(default_factory=dict)  # landmark: (alpha, r)
 
 
 class PoseGraph:
@@ -231,10 +244,9 @@ class PoseGraph:
         self.base = gtsam.NonlinearFactorGraph()  # all but the re-associated line factors
         self.lines: list[tuple[int, Line, float | None]] = []  # (keyframe, line, heading axis)
         self.initial = gtsam.Values()
-        p = gtsam.ISAM2Params()
-        p.setRelinearizeThreshold(cfg.relinearize_threshold)
-        p.relinearizeSkip = cfg.relinearize_skip
-        self.isam = gtsam.ISAM2(p)
+        self.isam = self._new_isam()
+        self._window0 = 0  # first keyframe of the current iSAM2 window
+        self._frozen: list[np.ndarray] = []  # the older windows' last estimates, (n, 3) each
         self._new_f = gtsam.NonlinearFactorGraph()
         self._new_v = gtsam.Values()
         self.key_steps: list[int] = []
@@ -351,13 +363,47 @@ class PoseGraph:
         self._flush()
         return True
 
+    def _new_isam(self):
+        p = gtsam.ISAM2Params()
+        p.setRelinearizeThreshold(self.cfg.relinearize_threshold)
+        p.relinearizeSkip = self.cfg.relinearize_skip
+        return gtsam.ISAM2(p)
+
     def _flush(self) -> None:
-        """One iSAM2 update with the factors and values added since the last one."""
+        """One iSAM2 update with the factors and values added since the last one; a new
+        window when this one is full."""
         t0 = time.perf_counter()
         self.isam.update(self._new_f, self._new_v)
-        self._isam_s.append(time.perf_counter() - t0)
         self._new_f = gtsam.NonlinearFactorGraph()
         self._new_v = gtsam.Values()
+        newest = len(self.key_steps) - 1
+        window = self.cfg.isam2_window_keyframes
+        if window and newest - self._window0 >= window:
+            self._next_window(newest)
+        self._isam_s.append(time.perf_counter() - t0)
+
+    def _next_window(self, newest: int) -> None:
+        """Freeze the estimates of the keyframes before ``newest`` and start a fresh iSAM2
+        from ``newest`` and the landmarks, each with a prior of its estimate and marginal
+        covariance (their correlations are dropped: this is the online estimate only; the
+        batch at the end has every factor)."""
+        est = self.isam.calculateEstimate()
+        self._frozen.append(
+            np.array([_pose(est, X(i)) for i in range(self._window0, newest)]).reshape(-1, 3)
+        )
+        factors, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        for key in [X(newest), *(L(j) for j in sorted(self.landmarks))]:
+            noise = gtsam.noiseModel.Gaussian.Covariance(self.isam.marginalCovariance(key))
+            if key != X(newest) and self.cfg.factors == "custom":
+                v = est.atVector(key)
+                factors.add(gtsam.PriorFactorVector(key, v, noise))
+            else:
+                v = est.atPose2(key)
+                factors.add(gtsam.PriorFactorPose2(key, v, noise))
+            values.insert(key, v)
+        self.isam = self._new_isam()
+        self.isam.update(factors, values)
+        self._window0 = newest
 
     def _new_landmark(self, j: int, wall: MapLine) -> None:
         if j in self.landmarks:
@@ -445,8 +491,24 @@ class PoseGraph:
 
     # ---------------------------------------------------------------------------------------
     def online_poses(self) -> np.ndarray:
+        """The online estimate of every keyframe (K, 3): the current window's from iSAM2,
+        the older ones' as their window left them."""
         est = self.isam.calculateEstimate()
-        return np.array([_pose(est, X(i)) for i in range(len(self.key_steps))])
+        live = [_pose(est, X(i)) for i in range(self._window0, len(self.key_steps))]
+        return np.vstack([*self._frozen, np.array(live).reshape(-1, 3)])
+
+    def _online_values(self, online: np.ndarray):
+        """``online`` and the landmarks' current estimates as Values (the batch's start)."""
+        est = self.isam.calculateEstimate()
+        values = gtsam.Values()
+        for i, p in enumerate(online):
+            values.insert(X(i), gtsam.Pose2(*p))
+        for j in self.landmarks:
+            if self.cfg.factors == "custom":
+                values.insert(L(j), est.atVector(L(j)))
+            else:
+                values.insert(L(j), est.atPose2(L(j)))
+        return values
 
     def _optimise(self, graph, start, stats: dict):
         params = gtsam.LevenbergMarquardtParams()
@@ -517,7 +579,7 @@ class PoseGraph:
         marginals."""
         n = len(self.key_steps)
         online = self.online_poses()
-        start = self.isam.calculateEstimate()
+        start = self._online_values(online)
         t0 = time.perf_counter()
         stats: dict = {}
         graph = self.graph
@@ -553,4 +615,8 @@ class PoseGraph:
             isam2_update_median_ms=1e3 * float(np.median(self._isam_s)) if self._isam_s else None,
             isam2_update_max_ms=1e3 * float(np.max(self._isam_s)) if self._isam_s else None,
         )
-        return GraphResult(np.array(self.key_steps), online, optimised, cov, stats)
+        walls = {}
+        for j in sorted(self.landmarks):
+            w = self._landmark(values, j, MapLine(0.0, 0.0))
+            walls[j] = (w.alpha, w.r)
+        return GraphResult(np.array(self.key_steps), online, optimised, cov, stats, walls)

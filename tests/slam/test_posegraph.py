@@ -8,7 +8,7 @@ import math
 import gtsam
 import numpy as np
 import pytest
-from gtsam.symbol_shorthand import L, X
+from gtsam.symbol_shorthand import X
 
 from slam.ekf import MapLine, predict_line
 from slam.lines import Line
@@ -210,7 +210,7 @@ def test_the_first_keyframe_holds_the_prior(robot):
     assert graph.isam.calculateEstimatePose2(X(0)).x() == 1.0
 
 
-def _laps(robot, factors: str, n: int = 240):
+def _laps(robot, factors: str, n: int = 240, window: int = 500):
     """Laps 1 m inside an 8 x 6 m room seeing the nearest wall at every keyframe: two walls
     fixed (the F0 pair), two found on the way (landmarks; the one at y = 6 snapped)."""
     rng = np.random.default_rng(5)
@@ -218,7 +218,8 @@ def _laps(robot, factors: str, n: int = 240):
     lm = np.diag([1e-4, 1e-3])
     walls = [*WALLS, MapLine(math.pi / 2, 6.0, cov=lm), MapLine(0.05, 8.0, cov=lm)]
     observed = [*WALLS, MapLine(math.pi / 2, 6.0), MapLine(0.0, 8.0)]  # the room's true walls
-    graph = PoseGraph(GraphConfig(factors=factors, reassociate_gates_m=[]), robot, odo)
+    gc = GraphConfig(factors=factors, reassociate_gates_m=[], isam2_window_keyframes=window)
+    graph = PoseGraph(gc, robot, odo)
     pose = np.array([1.0, 1.0, 0.0])
     graph.start(0, pose, np.diag([1e-4, 1e-4, 1e-4]))
     corners, leg, seen, truth, dead = (
@@ -248,12 +249,12 @@ def _laps(robot, factors: str, n: int = 240):
         fused, added = ([], [(obs, j)]) if new else ([(obs, j)], [])
         graph.step(k, *noisy, dead[-1], fused, [], added, walls)
         truth.append(pose)
-    return graph, graph.finish(), np.array(truth), np.array(dead)
+    return graph.finish(), np.array(truth), np.array(dead)
 
 
 def test_builtin_and_custom_factors_give_the_same_smoothed_laps_and_walls(robot):
-    g_b, builtin, truth, dead = _laps(robot, "builtin")
-    _, custom, _, _ = _laps(robot, "custom")
+    builtin, truth, dead = _laps(robot, "builtin")
+    custom, _, _ = _laps(robot, "custom")
 
     def err(res):
         d = res.optimised[:, :2] - truth[res.key_steps, :2]
@@ -267,6 +268,22 @@ def test_builtin_and_custom_factors_give_the_same_smoothed_laps_and_walls(robot)
         builtin.optimised[:, 2], custom.optimised[:, 2], atol=math.radians(0.25)
     )
     assert err(builtin) < 1.1 * err(custom)
-    est_b = g_b.isam.calculateEstimate()
-    x8 = landmark_wall(est_b.atPose2(L(3)), MapLine(0.0, 8.0))
-    assert (x8.alpha, x8.r) == pytest.approx((0.0, 8.0), abs=0.02)  # started at 0.05 rad
+    assert builtin.walls[3] == pytest.approx((0.0, 8.0), abs=0.02)  # started at 0.05 rad
+    assert builtin.walls[3] == pytest.approx(custom.walls[3], abs=1e-3)
+    assert builtin.walls[2] == pytest.approx((math.pi / 2, 6.0), abs=0.02)
+
+
+@pytest.mark.parametrize("factors", ["builtin", "custom"])
+def test_isam2_windows_change_the_online_estimate_only(robot, factors):
+    whole, truth, _ = _laps(robot, factors, window=0)
+    windows, _, _ = _laps(robot, factors, window=25)  # 9 fresh iSAM2s over the 240 keyframes
+
+    def err(poses):
+        d = poses[:, :2] - truth[whole.key_steps, :2]
+        return float(np.sqrt(np.mean(np.sum(d**2, 1))))
+
+    assert windows.online.shape == whole.online.shape == (240, 3)
+    # A frozen window misses the smoothing by later data: measured 1.5 against 0.7 cm online.
+    assert err(windows.online) < min(3.0 * err(whole.online), 0.02)
+    # The batch has every factor either way (measured: 0.15 mm apart).
+    np.testing.assert_allclose(windows.optimised, whole.optimised, atol=5e-4)
