@@ -135,27 +135,38 @@ def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig)
 
 def _mahalanobis2(a: Line, b: Line) -> float:
     v0, v1 = wrap_angle(a.alpha - b.alpha), a.r - b.r
-    S = a.cov + b.cov
-    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]  # v^T S^-1 v for the 2 x 2 S, in closed form
-    return float((S[1, 1] * v0 * v0 - (S[0, 1] + S[1, 0]) * v0 * v1 + S[0, 0] * v1 * v1) / det)
+    (s00, s01), (s10, s11) = (a.cov + b.cov).tolist()
+    det = s00 * s11 - s01 * s10  # v^T S^-1 v for the 2 x 2 S, in closed form
+    return (s11 * v0 * v0 - (s01 + s10) * v0 * v1 + s00 * v1 * v1) / det
 
 
 def merge_collinear(
     pts: np.ndarray, cov: np.ndarray | None, segments: list[Segment], cfg: SegmentConfig
 ) -> list[Segment]:
-    """Join pairs whose (alpha, r) agree within ``merge_chi2`` and whose extents touch."""
+    """Join pairs whose (alpha, r) agree within ``merge_chi2`` and whose extents touch: the
+    first such pair (in list order) is refitted as one, and the search starts again (pairs
+    of unchanged segments already found apart are not tested twice)."""
     segs = list(segments)
+    apart: set[tuple[int, int]] = set()  # id() pairs of segments tested and not merged
+    made: list[Segment] = []  # the merged segments, kept alive so that no id() is reused
     merged = True
     while merged and len(segs) > 1:
         merged = False
         for i in range(len(segs)):
             for j in range(i + 1, len(segs)):
+                key = (id(segs[i]), id(segs[j]))
+                if key in apart:
+                    continue
                 a, b = segs[i].line, segs[j].line
                 gap = max(a.t0, b.t0) - min(a.t1, b.t1)
                 if gap > cfg.max_gap_m or _mahalanobis2(a, b) > cfg.merge_chi2:
+                    apart.add(key)
                     continue
-                idx = np.union1d(segs[i].indices, segs[j].indices)
+                both = np.zeros(len(pts), dtype=bool)
+                both[segs[i].indices] = both[segs[j].indices] = True
+                idx = np.flatnonzero(both)  # the union, sorted
                 segs[i] = Segment(_fit(pts, cov, idx), idx)
+                made.append(segs[i])
                 del segs[j]
                 merged = True
                 break
