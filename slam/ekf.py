@@ -124,6 +124,7 @@ class LineEKF:
         extent_margin_m: float = 0.5,
         heading_gate: float = 6.63,
         reject_ambiguous: bool = True,
+        heading_max_rad: float = math.inf,
     ):
         self.kf = ExtendedKalmanFilter(dim_x=3, dim_z=2)
         self.kf.x = np.asarray(pose, dtype=float).reshape(3, 1).copy()
@@ -134,6 +135,7 @@ class LineEKF:
         self.gate = gate
         self.extent_margin_m = extent_margin_m
         self.heading_gate = heading_gate
+        self.heading_max_rad = heading_max_rad
         self.reject_ambiguous = reject_ambiguous
         self.map: list[MapLine] = []
 
@@ -232,7 +234,7 @@ class LineEKF:
             R = obs.cov[:1, :1]
             v = wrap_angle(obs.alpha - (axis - self.pose[2]))
             S = float((H @ self.kf.P @ H.T + R)[0, 0])
-            if v * v / S > self.heading_gate:
+            if v * v / S > self.heading_gate or abs(v) > self.heading_max_rad:
                 continue
             self.kf.update(
                 np.array([[obs.alpha]]),

@@ -95,6 +95,13 @@ class LocalizerConfig(StrictModel):
         "(an orthogonal building)",
     )
     axis_heading_gate: float = Field(6.63, gt=0, description="chi-square gate, 1 dof (99 %)")
+    axis_heading_max_deg: float = Field(
+        3.0,
+        gt=0,
+        description="... and at most this far from the nearest axis: a poorly fitted edge a "
+        "few degrees off the axes can pass the chi-square gate (tour seed 0: three such lines "
+        "turned the estimate 10 deg the wrong way)",
+    )
     door_fix: bool = Field(
         True,
         description="fuse the position the door passage measures with the side sonars (the "
@@ -177,6 +184,7 @@ class Localizer:
             self.cfg.odometry,
             self.cfg.gate,
             heading_gate=self.cfg.axis_heading_gate,
+            heading_max_rad=math.radians(self.cfg.axis_heading_max_deg),
         )
         self.ekf.map = [
             MapLine(-math.pi / 2, 0.0, "F0 x-axis wall"),
