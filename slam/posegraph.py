@@ -268,7 +268,12 @@ class PoseGraph:
         return bool(self.key_steps)
 
     def _noise(self, cov: np.ndarray, robust: bool):
-        base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
+        return self._robust(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float)), robust)
+
+    def _info_noise(self, info: np.ndarray, robust: bool):
+        return self._robust(gtsam.noiseModel.Gaussian.Information(info), robust)
+
+    def _robust(self, base, robust: bool):
         if robust and self._kernel is not None:
             return gtsam.noiseModel.Robust.Create(self._kernel, base)
         return base
@@ -427,12 +432,6 @@ class PoseGraph:
         self._new_v.insert(L(j), v)
         if snapped:
             self._add(prior)
-
-    def _info_noise(self, info: np.ndarray, robust: bool):
-        base = gtsam.noiseModel.Gaussian.Information(info)
-        if robust and self._kernel is not None:
-            return gtsam.noiseModel.Robust.Create(self._kernel, base)
-        return base
 
     def _landmark(self, values, j: int, like: MapLine) -> MapLine:
         """Landmark ``j``'s wall in ``values``."""
