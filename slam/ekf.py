@@ -234,10 +234,7 @@ class LineEKF:
             R = obs.cov[:1, :1]
             v = wrap_angle(obs.alpha - (axis - self.pose[2]))
             S = float((H @ self.kf.P @ H.T + R)[0, 0])
-            # The innovation is also bounded, unless the filter itself doubts its heading: an
-            # edge a few degrees off the axes can pass the chi-square gate.
-            limit = max(self.heading_max_rad, 2.0 * math.sqrt(self.kf.P[2, 2]))
-            if v * v / S > self.heading_gate or abs(v) > limit:
+            if v * v / S > self.heading_gate or abs(v) > self.heading_max_rad:
                 continue
             self.kf.update(
                 np.array([[obs.alpha]]),

@@ -98,11 +98,9 @@ class LocalizerConfig(StrictModel):
     axis_heading_max_deg: float = Field(
         3.0,
         gt=0,
-        description="... and at most this far from the nearest axis, or twice the heading's "
-        "standard deviation if that is more: a poorly fitted edge a few degrees off the axes "
-        "can pass the chi-square gate (tour seed 0: three such lines turned the estimate 10 deg "
-        "the wrong way), while after a re-localisation widens the heading the walls must still "
-        "correct it",
+        description="... and at most this far from the nearest axis: a poorly fitted edge a "
+        "few degrees off the axes can pass the chi-square gate (tour seed 0: three such lines "
+        "turned the estimate 10 deg the wrong way)",
     )
     door_fix: bool = Field(
         True,

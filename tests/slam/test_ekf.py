@@ -164,8 +164,7 @@ def test_axis_heading_update(robot):
 def test_a_poorly_fitted_line_a_few_degrees_off_the_axes_is_no_heading_update(robot):
     # An edge 6 deg off the axes, fitted with a 2 deg sigma, passes the 1-dof chi-square gate
     # (6^2 / (2^2 + 1.5^2) = 5.8 < 6.63) and would pull the heading 2 deg the wrong way; the
-    # limit on the innovation (3 deg, or twice the heading's sigma) keeps it out, and a wall
-    # 2 deg off still goes in.
+    # limit on the innovation (3 deg) keeps it out, and a wall 2 deg off still goes in.
     truth = np.array([3.0, 2.0, 0.4])
     cov = np.diag([0.1, 0.1, math.radians(1.5) ** 2])
     sigma = np.diag([math.radians(2.0) ** 2, 0.01**2])
@@ -181,10 +180,6 @@ def test_a_poorly_fitted_line_a_few_degrees_off_the_axes_is_no_heading_update(ro
     z, _ = predict_line(truth + np.array([0, 0, math.radians(2)]), wall)
     seen = Line(float(z[0]), float(z[1]), sigma, 60, -0.6, 0.6)
     assert len(limited.update_heading([seen])) == 1
-    # A filter that doubts its heading (sigma 10 deg, e.g. after a re-localisation) takes it.
-    doubt = np.diag([0.1, 0.1, math.radians(10.0) ** 2])
-    wide = LineEKF(truth.copy(), doubt, robot, OdometryConfig(), heading_max_rad=math.radians(3))
-    assert len(wide.update_heading([line])) == 1
 
 
 def test_an_observation_two_walls_could_explain_is_left_out(robot):
