@@ -96,11 +96,14 @@ class LocalizerConfig(StrictModel):
     )
     axis_heading_gate: float = Field(6.63, gt=0, description="chi-square gate, 1 dof (99 %)")
     axis_heading_max_deg: float = Field(
-        3.0,
+        180.0,
         gt=0,
-        description="... and at most this far from the nearest axis: a poorly fitted edge a "
-        "few degrees off the axes can pass the chi-square gate (tour seed 0: three such lines "
-        "turned the estimate 10 deg the wrong way)",
+        description="... and at most this far from the nearest axis (180: no limit). A poorly "
+        "fitted edge a few degrees off the axes can pass the chi-square gate (tour seed 0: "
+        "three such lines turned the estimate 10 deg the wrong way); 3 deg keeps them out and "
+        "brings the mean NEES of the tour into its band, but a heading the filter must win "
+        "back after a kidnapping or an encoder glitch is then refused too (README, "
+        "'Localisation')",
     )
     door_fix: bool = Field(
         True,
