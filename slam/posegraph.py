@@ -251,7 +251,6 @@ class PoseGraph:
         self._new_v = gtsam.Values()
         self.key_steps: list[int] = []
         self.landmarks: set[int] = set()
-        self._landmark0: dict[int, gtsam.Pose2] = {}  # built-in form: each landmark's first value
         self._rel = np.zeros(3)
         self._rel_cov = np.zeros((3, 3))
         self._isam_s: list[float] = []
@@ -419,7 +418,6 @@ class PoseGraph:
         sigma_a = math.radians(self.cfg.wall_axis_sigma_deg)
         if self.cfg.factors == "builtin":
             v = landmark_pose(wall)
-            self._landmark0[j] = v
             prior = gtsam.PriorFactorPose2(
                 L(j), v, self._info_noise(np.diag([SLIDE_SIGMA_M**-2] * 2 + [sigma_a**-2]), False)
             )
@@ -448,7 +446,7 @@ class PoseGraph:
                 prior, info = wall_prior(pose, wall, obs)
                 return gtsam.PriorFactorPose2(X(i), prior, self._info_noise(info, True))
             self._new_landmark(j, wall)
-            w = self._landmark0[j] if values is None else values.atPose2(L(j))
+            w = (self.initial if values is None else values).atPose2(L(j))
             z, info = wall_between(pose, w, obs)
             return gtsam.BetweenFactorPose2(X(i), L(j), z, self._info_noise(info, True))
         noise = self._noise(obs.cov, True)
@@ -489,16 +487,16 @@ class PoseGraph:
         return gtsam.CustomFactor(noise, [X(i)], heading)
 
     # ---------------------------------------------------------------------------------------
-    def online_poses(self) -> np.ndarray:
-        """The online estimate of every keyframe (K, 3): the current window's from iSAM2,
-        the older ones' as their window left them."""
-        est = self.isam.calculateEstimate()
+    def online_poses(self, est=None) -> np.ndarray:
+        """The online estimate of every keyframe (K, 3): the current window's from iSAM2
+        (``est``, its estimate, if already at hand), the older ones' as their window left them."""
+        est = self.isam.calculateEstimate() if est is None else est
         live = [_pose(est, X(i)) for i in range(self._window0, len(self.key_steps))]
         return np.vstack([*self._frozen, np.array(live).reshape(-1, 3)])
 
-    def _online_values(self, online: np.ndarray):
-        """``online`` and the landmarks' current estimates as Values (the batch's start)."""
-        est = self.isam.calculateEstimate()
+    def _online_values(self, online: np.ndarray, est):
+        """``online`` and the landmarks' estimates in ``est`` (iSAM2's) as Values: the batch's
+        start."""
         values = gtsam.Values()
         for i, p in enumerate(online):
             values.insert(X(i), gtsam.Pose2(*p))
@@ -577,8 +575,9 @@ class PoseGraph:
         re-association rounds (``reassociate_gates_m``), each optimised again; then the
         marginals."""
         n = len(self.key_steps)
-        online = self.online_poses()
-        start = self._online_values(online)
+        est = self.isam.calculateEstimate()
+        online = self.online_poses(est)
+        start = self._online_values(online, est)
         t0 = time.perf_counter()
         stats: dict = {}
         graph = self.graph
