@@ -1,4 +1,4 @@
-"""One line describing the machine a benchmark ran on."""
+"""What every benchmark prints: the machine it ran on, and whether a target was met."""
 
 from __future__ import annotations
 
@@ -22,3 +22,8 @@ def machine_line() -> str:
         f"machine: {cpu}, {os.cpu_count()} logical CPUs, load {load:.2f}; "
         f"Python {platform.python_version()}, numpy {version('numpy')}"
     )
+
+
+def verdict(met: bool) -> str:
+    """The last word of a target line."""
+    return "ok" if met else "MISSED"

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine_line
+from _machine import machine_line, verdict
 
 from sim.robot import RobotSpec
 from slam.ekf import LineEKF, MapLine, predict_line
@@ -81,7 +81,7 @@ def bench_lines() -> None:
         f"line extraction: {N_BEAMS}-point scan -> {len(segs)} lines "
         f"({', '.join(str(s.line.n_points) for s in segs)} points); {1e3 * best:.2f} ms/scan = "
         f"{rate:,.0f} scans/s, target >= {TARGET_SCANS_PER_S:,}: "
-        f"{'ok' if rate >= TARGET_SCANS_PER_S else 'MISSED'}"
+        f"{verdict(rate >= TARGET_SCANS_PER_S)}"
     )
 
 
@@ -115,7 +115,7 @@ def bench_ekf() -> None:
     print(
         f"EKF predict + update with 2 lines: {us:.0f} us ({100 * share:.1f} % of the lines "
         f"passed the gate and were fused), target <= {TARGET_EKF_US:.0f}: "
-        f"{'ok' if us <= TARGET_EKF_US else 'MISSED'}"
+        f"{verdict(us <= TARGET_EKF_US)}"
     )
 
 

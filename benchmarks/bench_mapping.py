@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine_line
+from _machine import machine_line, verdict
 
 from slam import pipeline
 from slam.config import RunConfig
@@ -49,7 +49,7 @@ def bench_grid() -> None:
     print(
         f"grid: {grid.width} x {grid.height} cells of {100 * grid.resolution:.0f} cm, "
         f"{len(result.ranges)} readings ({echoes:.1f} echoes of 16 on average), best of 3: "
-        f"{1e6 * best:.0f} us per reading, target <= 200 us: {'ok' if best <= 200e-6 else 'MISSED'}"
+        f"{1e6 * best:.0f} us per reading, target <= 200 us: {verdict(best <= 200e-6)}"
     )
 
 
@@ -107,13 +107,13 @@ def bench_graph(n_keyframes: int = 1200, factors: str = "builtin") -> None:
     med, mx = s["isam2_update_median_ms"], s["isam2_update_max_ms"]
     print(
         f"iSAM2 update: median {med:.2f} ms, max {mx:.2f} ms, target median <= 1 ms: "
-        f"{'ok' if med <= 1.0 else 'MISSED'}"
+        f"{verdict(med <= 1.0)}"
     )
     batch_ms = 1e3 * s["batch_s"]
     print(
         f"batch Levenberg-Marquardt: {batch_ms:.0f} ms ({s['batch_iterations']} iterations), "
         f"marginals of every keyframe {1e3 * s['marginals_s']:.0f} ms, target batch <= 100 ms: "
-        f"{'ok' if batch_ms <= 100 else 'MISSED'}"
+        f"{verdict(batch_ms <= 100)}"
     )
 
 

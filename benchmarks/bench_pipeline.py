@@ -30,7 +30,7 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine_line
+from _machine import machine_line, verdict
 
 from sim.scene import resolve_scene_path
 from slam import pipeline
@@ -40,10 +40,6 @@ from slam.logger import RerunLogger
 TARGET_RTF, TARGET_RTF_RRD, TARGET_MB_PER_MIN, TARGET_RSS_MB = 100.0, 50.0, 2.0, 400.0
 LAPS = (1, 2, 4)
 HOUR_LAPS = 20  # 20 tours: about an hour simulated (the laps differ in length)
-
-
-def _ok(good: bool) -> str:
-    return "ok" if good else "MISSED"
 
 
 def real_time(repeats: int = 3) -> None:
@@ -64,11 +60,11 @@ def real_time(repeats: int = 3) -> None:
     print(f"default mission: {sim_s:.1f} s simulated, {len(r.t)} steps; best of {repeats}")
     print(
         f"step loop without .rrd: {rtf:.1f}x real time ({1e3 * sim_s / rtf / len(r.t):.2f} ms/step)"
-        f", target >= {TARGET_RTF:.0f}x: {_ok(rtf >= TARGET_RTF)}"
+        f", target >= {TARGET_RTF:.0f}x: {verdict(rtf >= TARGET_RTF)}"
     )
     print(
         f"step loop with .rrd: {rtf_rrd:.1f}x real time, target >= {TARGET_RTF_RRD:.0f}x: "
-        f"{_ok(rtf_rrd >= TARGET_RTF_RRD)}"
+        f"{verdict(rtf_rrd >= TARGET_RTF_RRD)}"
     )
     print(
         f"whole run (+ batch LM, map from graph poses, map evaluation): {max(whole):.1f}x without "
@@ -77,7 +73,7 @@ def real_time(repeats: int = 3) -> None:
     print(
         f".rrd: {rrd_mb:.2f} MB for {sim_s / 60:.2f} simulated min = "
         f"{mb_per_min:.2f} MB/min, target <= {TARGET_MB_PER_MIN}: "
-        f"{_ok(mb_per_min <= TARGET_MB_PER_MIN)}"
+        f"{verdict(mb_per_min <= TARGET_MB_PER_MIN)}"
     )
 
 
@@ -146,9 +142,9 @@ def scaling() -> None:
     linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in rows)
     hour = rows[-1]
     print(
-        f"step loop linear in mission length within 10 %: {_ok(linear)}; the {HOUR_LAPS}-tour "
+        f"step loop linear in mission length within 10 %: {verdict(linear)}; the {HOUR_LAPS}-tour "
         f"mission ({hour['sim_s'] / 60:.0f} simulated minutes) peak RSS {hour['rss_mb']:.0f} MB, "
-        f"target < {TARGET_RSS_MB:.0f} for an hour: {_ok(hour['rss_mb'] < TARGET_RSS_MB)}"
+        f"target < {TARGET_RSS_MB:.0f} for an hour: {verdict(hour['rss_mb'] < TARGET_RSS_MB)}"
     )
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import machine_line
+from _machine import machine_line, verdict
 
 from sim.simulator import Simulator
 from slam import pipeline
@@ -85,7 +85,7 @@ def main() -> None:
     )
     print(
         f"simulator: {rate:,.0f} steps/s ({1e6 / rate:.1f} us/step; best {max(ours):,.0f}), "
-        f"target >= {TARGET_STEPS_PER_S:,}: {'ok' if rate >= TARGET_STEPS_PER_S else 'MISSED'}"
+        f"target >= {TARGET_STEPS_PER_S:,}: {verdict(rate >= TARGET_STEPS_PER_S)}"
     )
     if not peer:
         print(f"ir-sim: not measured ({PEERS_PYTHON} missing: `make bench` sets it up)")
@@ -100,7 +100,7 @@ def main() -> None:
     ratio = rate / peer_rate
     print(
         f"ratio ours / ir-sim: {ratio:.1f}x, target >= {TARGET_RATIO:.0f}x: "
-        f"{'ok' if ratio >= TARGET_RATIO else 'MISSED'}"
+        f"{verdict(ratio >= TARGET_RATIO)}"
     )
 
 
