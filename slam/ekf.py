@@ -272,6 +272,15 @@ class LineEKF:
         P[2, 2] = self.kf.P[2, 2]
         self.kf.P = P
 
+    def relocalise_heading(self, heading: float, var_heading: float) -> None:
+        """Take the heading from a trusted measurement (variance ``var_heading``); the
+        position and its covariance are kept, the correlations dropped."""
+        self.kf.x[2, 0] = wrap_angle(heading)
+        P = np.zeros((3, 3))
+        P[:2, :2] = self.kf.P[:2, :2]
+        P[2, 2] = var_heading
+        self.kf.P = P
+
 
 def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:
     c, s = math.cos(pose[2]), math.sin(pose[2])

@@ -190,6 +190,43 @@ class OccupancyGrid:
     def occupied(self) -> np.ndarray:
         return self.logodds > logit(self.cfg.occupied_thresh)
 
+    def support(
+        self,
+        pose: np.ndarray,
+        pts_base: np.ndarray,
+        logodds: np.ndarray | None = None,
+        search_m: float = 0.0,
+        tie: float = 0.05,
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """How well sonar returns (M, 2) in the base frame agree with the map (or an earlier
+        copy of its ``logodds``) seen from F0 pose ``pose``: the fraction of them within a cell
+        of an occupied cell, the position and a 2 x 2 covariance. With ``search_m``: the best
+        fraction over the positions within that distance (whole cells), and the mean and
+        spread of the positions within ``tie`` of it (a single wall leaves the position along
+        it open)."""
+        logodds = self.logodds if logodds is None else logodds
+        occ = logodds > logit(self.cfg.occupied_thresh)
+        near = occ.copy()  # within a cell of an occupied one
+        near[1:] |= occ[:-1]
+        near[:-1] |= occ[1:]
+        near[:, 1:] |= near[:, :-1].copy()
+        near[:, :-1] |= near[:, 1:].copy()
+        n = math.floor(search_m / self.resolution)
+        d = np.arange(-n, n + 1)
+        di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+        rc = self.cell_of(geo.transform_points(pose, pts_base))
+        rows = rc[None, :, 0] + di[:, None]  # (shifts, M)
+        cols = rc[None, :, 1] + dj[:, None]
+        inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
+        hit = near[np.clip(rows, 0, self.height - 1), np.clip(cols, 0, self.width - 1)] & inside
+        score = hit.mean(axis=1) if len(pts_base) else np.zeros(len(di))
+        best = float(score.max())
+        shifts = self.resolution * np.column_stack([dj, di]).astype(float)[score >= best - tie]
+        mid = shifts.mean(axis=0)
+        d = shifts - mid
+        cov = d.T @ d / len(d) + self.resolution**2 / 12.0 * np.eye(2)
+        return best, np.asarray(pose[:2], dtype=float) + mid, cov
+
 
 def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:
     """A grid over ``extent`` (F0) for ``robot``'s sonars with ``sonar_cfg``'s cone and range."""

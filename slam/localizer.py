@@ -16,7 +16,9 @@ behaviour from the side sonars, fused through a gate, and re-localising the filt
 fail it). A divergence test watches the innovations: when ``divergence_extractions``
 extractions in a row bring long lines that fit neither a wall (2-dof gate) nor an axis (1-dof
 gate), the localiser counts a divergence, stops growing the map and drops its buffer, until a
-line fits again or a door fix re-localises (see ``_diverged``).
+line fits again or a door fix re-localises (see ``_diverged``). Optionally the test looks at
+the lines of the newest returns only, and a lost filter whose lines are all turned alike off
+the axes re-localises its heading and position against the grid (``_relocalise_heading``).
 
 Each buffered return takes part in several extractions; the line covariance is inflated by
 how many (``reuse``), so that the filter does not count the same echo as new evidence twice.
@@ -26,6 +28,7 @@ Estimators take measurements only: they never step the world.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +40,7 @@ from sim.robot import RobotSpec
 from sim.strict import StrictModel
 from slam.ekf import LineEKF, MapLine
 from slam.frame0 import Corner, find_corner
+from slam.grid import OccupancyGrid
 from slam.hough import HoughConfig, hough_lines
 from slam.lines import Line
 from slam.odometry import Odometry, OdometryConfig
@@ -120,6 +124,45 @@ class LocalizerConfig(StrictModel):
     relocalise_sigma_deg: float = Field(
         25.0, gt=0, description="heading std after a door fix that failed the gate"
     )
+    divergence_fresh_readings: int | None = Field(
+        None,
+        ge=1,
+        description="the divergence test looks only at lines with points from the last this "
+        "many readings, and a divergence keeps those (None: every line counts, the whole "
+        "buffer is dropped). The rest of the buffer was registered by the odometry, which does "
+        "not see a kidnapping: such a stale line keeps agreeing with the wrong pose (README, "
+        "'Reliability')",
+    )
+    divergence_fresh_points: int = Field(10, ge=1, description="... at least this many of them")
+    relocalise_heading: bool = Field(
+        False,
+        description="while lost, turn the heading when every long line of a few extractions "
+        "in a row is off the F0 axes by the same angle and the map agrees (needs "
+        "divergence_fresh_readings)",
+    )
+    relocalise_heading_extractions: int = Field(3, ge=1)
+    relocalise_heading_tol_deg: float = Field(
+        2.0, gt=0, description="the lines' offsets agree within this"
+    )
+    relocalise_match_sigma_m: float = Field(
+        0.05, ge=0, description="position std added to the map match's (the map's own error)"
+    )
+    relocalise_map_age_readings: int = Field(
+        200,
+        ge=1,
+        description="... against a copy of the map between one and two times this many "
+        "readings old (the newest returns, mapped with the doubtful pose, would confirm it)",
+    )
+    relocalise_search_m: float = Field(
+        0.6, ge=0, description="... each heading at its best position within this distance"
+    )
+    relocalise_heading_support: float = Field(
+        0.2,
+        gt=0,
+        le=1,
+        description="... and only if, turned so, the newest returns land this much more often "
+        "next to the occupied cells of the map (a fraction of those on observed cells)",
+    )
 
 
 @dataclass
@@ -167,6 +210,12 @@ class Localizer:
         self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
         self.divergences = 0
         self.lost = False  # a divergence was detected and nothing has fitted since
+        self._offsets: list[float] = []  # while lost: the lines' common offset from the axes
+        self.heading_relocalisations = 0
+        # The map the heading re-localisation is checked against (the pipeline's online grid),
+        # and copies of it 10-20 s old: the newest returns were mapped with the doubtful pose.
+        self.grid: OccupancyGrid | None = None
+        self._old_maps: deque[np.ndarray] = deque(maxlen=2)
         if start_f0 is not None:
             cov = np.diag(
                 [cfg.start_sigma_m**2, cfg.start_sigma_m**2, math.radians(cfg.start_sigma_deg) ** 2]
@@ -209,6 +258,12 @@ class Localizer:
     # ---------------------------------------------------------------------------------------
     def step(self, wheel_angles: np.ndarray, ranges: np.ndarray) -> LocalizerOutput:
         self._k += 1
+        if (
+            self.cfg.relocalise_heading
+            and self.grid is not None
+            and self._k % self.cfg.relocalise_map_age_readings == 0
+        ):
+            self._old_maps.append(self.grid.logodds.copy())
         ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
@@ -237,28 +292,44 @@ class Localizer:
             recency = [float(np.mean(bp.order[s.indices])) for s in segs]
             self._look_for_f0(lines, recency, out)
             return
-        lines = [
-            ln
-            for ln in lines
+        keep = [
+            i
+            for i, ln in enumerate(lines)
             if ln.n_points >= self.cfg.update_min_points
             and ln.length >= self.cfg.update_min_length_m
         ]
+        lines = [lines[i] for i in keep]
+        fresh = set(range(len(lines)))  # the lines the divergence test looks at
+        n_fresh = self.cfg.divergence_fresh_readings
+        if n_fresh is not None:
+            recent = bp.age < n_fresh
+            need = self.cfg.divergence_fresh_points
+            fresh = {i for i, k in enumerate(keep) if recent[segs[k].indices].sum() >= need}
         out.candidates = lines
         fused = self.ekf.update(lines)
         out.nis = [nis for _, nis in fused]
         out.fused = [(lines[m.observation], m.map_index) for m, _ in fused]
         matched = {m.observation for m, _ in fused}
-        rest = [line for i, line in enumerate(lines) if i not in matched]
+        rest_idx = [i for i in range(len(lines)) if i not in matched]
+        rest = [lines[i] for i in rest_idx]
+        fitted = set(matched)
         if self.cfg.axis_heading:
-            out.headings = [(rest[i], axis) for i, _, axis in self.ekf.update_heading(rest)]
+            done = self.ekf.update_heading(rest)
+            out.headings = [(rest[i], axis) for i, _, axis in done]
+            fitted |= {rest_idx[i] for i, _, _ in done}
         consistent = bool(out.fused or out.headings)
-        if lines:
-            self._misses = 0 if consistent else self._misses + 1
-            if consistent and self.lost:
-                self.lost = False
+        if fresh:
+            # The test: do the lines of the newest returns fit?
+            fresh_fit = bool(fresh & fitted)
+            self._misses = 0 if fresh_fit else self._misses + 1
+            if fresh_fit and self.lost:
+                self.lost, self._offsets = False, []
                 out.events.append(("recovered", "lines fit the map again: tracking"))
             if self._misses >= self.cfg.divergence_extractions and not self.lost:
                 self._diverged(out)
+            elif self.lost and not fresh_fit and self.cfg.relocalise_heading and n_fresh:
+                newest = bp.pts[bp.age < n_fresh]
+                self._relocalise_heading([lines[i] for i in sorted(fresh)], newest, out)
         if self.known_map is None and not self.lost and (consistent or not self.cfg.axis_heading):
             # A line that agrees with neither a wall nor the axes is no evidence of a new wall
             # while the filter may be off.
@@ -268,17 +339,75 @@ class Localizer:
         """The innovations say the estimate may be lost. Lines alone cannot say where the
         robot is (a room has many parallel walls), so the filter is not widened here, which
         would let it latch onto the wrong wall: the map stops growing, the buffered points are
-        dropped (their registration may span whatever went wrong), and the next door fix,
-        an unambiguous position, re-localises if it fails the gate."""
+        dropped (their registration may span whatever went wrong; all but the newest with
+        ``divergence_fresh_readings``), and the next door fix, an unambiguous position,
+        re-localises if it fails the gate — or, with ``relocalise_heading``, a heading error
+        the lines and the map agree on (``_relocalise_heading``)."""
         self.lost = True
         self.divergences += 1
-        self.buffer.clear()
+        self.buffer.clear(keep_readings=self.cfg.divergence_fresh_readings or 0)
         out.events.append(
             (
                 "divergence",
                 f"divergence (NIS): {self.cfg.divergence_extractions} extractions whose lines "
                 "fit no wall and no axis; the map stops growing until lines fit again or a "
                 "door fix re-localises",
+            )
+        )
+
+    def _relocalise_heading(
+        self, lines: list[Line], newest: np.ndarray, out: LocalizerOutput
+    ) -> None:
+        """While lost: if the long lines of the newest returns are all off the F0 axes by one
+        angle, and were so at the last extractions too, the heading may be off by that angle
+        (walls are orthogonal; a heading error turns every wall alike). Echo ghosts in a
+        corner line up too, so the turn is checked against the map: the newest returns
+        (``newest``, base frame), placed at the best position near the estimate for each
+        heading, must land next to occupied cells of a 10-20 s old copy of the grid more often
+        with the turned heading than with the present one (by ``relocalise_heading_support``).
+        The filter then takes that heading and that position, with the spread of the equally
+        good positions (a single wall leaves the position along it open) plus
+        ``relocalise_match_sigma_m``."""
+        th = self.ekf.pose[2]
+        quarter = math.pi / 2
+        offs = np.array([geo.wrap_angle(ln.alpha + th) for ln in lines])
+        offs = offs - np.round(offs / quarter) * quarter
+        w = np.array([ln.length for ln in lines])
+        mean = float(np.sum(w * offs) / np.sum(w))
+        tol = math.radians(self.cfg.relocalise_heading_tol_deg)
+        if np.max(np.abs(offs - mean)) > tol:
+            self._offsets = []
+            return
+        if self._offsets and abs(mean - self._offsets[-1]) > tol:
+            self._offsets = []
+        self._offsets.append(mean)
+        if len(self._offsets) < self.cfg.relocalise_heading_extractions:
+            return
+        self._offsets = []
+        if self.grid is None or len(self._old_maps) < 2 or len(newest) < 2:
+            return
+        turned = np.array([*self.ekf.pose[:2], th - mean])
+        r, old = self.cfg.relocalise_search_m, self._old_maps[0]
+        now, _, _ = self.grid.support(self.ekf.pose, newest, old, r)
+        new, xy, cov = self.grid.support(turned, newest, old, r)
+        turn = f"heading turn by {-math.degrees(mean):+.1f} deg"
+        if new - now < self.cfg.relocalise_heading_support:
+            out.events.append(
+                ("relocalise_refused", f"{turn} refused: map support {now:.2f} -> {new:.2f}")
+            )
+            return
+        self._misses = 0
+        self.heading_relocalisations += 1
+        cov = cov + self.cfg.relocalise_match_sigma_m**2 * np.eye(2)
+        self.ekf.relocalise_position(xy, cov)
+        self.ekf.relocalise_heading(th - mean, float(np.max([ln.cov[0, 0] for ln in lines])))
+        moved = float(np.hypot(*(xy - turned[:2])))
+        out.events.append(
+            (
+                "relocalised",
+                f"{turn}: {len(lines)} lines of the newest returns off the axes for "
+                f"{self.cfg.relocalise_heading_extractions} extractions, map support "
+                f"{now:.2f} -> {new:.2f}; moved {100 * moved:.0f} cm to the best match",
             )
         )
 

@@ -75,6 +75,7 @@ class RunResult:
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
+    heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
     graph_error: str | None = None  # the pose graph failed: the outputs use the EKF instead
     interrupted: bool = False  # stopped by a signal before the mission ended
     backend: str = "builtin"
@@ -119,6 +120,7 @@ class RunResult:
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
             out["divergences"] = self.divergences
+            out["heading_relocalisations"] = self.heading_relocalisations
         return _clean(out, 5)
 
     def mapping_metrics(self) -> dict:
@@ -343,6 +345,7 @@ def run(
     )
     n_max = round(cfg.duration_s / sim.dt)
     grid = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
+    localizer.grid = grid
     graph = (
         PoseGraph(cfg.graph, cfg.robot, cfg.localisation.odometry) if cfg.graph.enabled else None
     )
@@ -513,6 +516,7 @@ def run(
         ranges=ranges[:n],
         door_fixes=door_fixes,
         divergences=localizer.divergences,
+        heading_relocalisations=localizer.heading_relocalisations,
         graph_error=graph_error,
         interrupted=interrupted,
         backend=cfg.backend,

@@ -60,7 +60,8 @@ def sonar_points(
 @dataclass(frozen=True)
 class BufferPoints:
     """Buffered points in the current base frame: positions (N, 2) [m], covariances
-    (N, 2, 2) [m^2], capture order (N,) (0 = oldest reading kept) and sonar index (N,)."""
+    (N, 2, 2) [m^2], capture order (N,) (0 = oldest reading kept), sonar index (N,) and age
+    (N,): readings added since the point's own (0 = the newest reading)."""
 
     pts: np.ndarray
     cov: np.ndarray
@@ -71,6 +72,7 @@ class BufferPoints:
     ranges: np.ndarray  # (N,) the readings [m]
     drift_pos: np.ndarray  # (N, 2, 2) odometry position drift since capture, base frame [m^2]
     drift_th: np.ndarray  # (N,) odometry heading drift since capture [rad^2]
+    age: np.ndarray  # (N,) readings added since this point's
 
     @property
     def drift_var(self) -> np.ndarray:
@@ -90,6 +92,7 @@ class _Entry:
     cov_base: np.ndarray  # (M, 2, 2) sensor covariance in the base frame at capture
     sonar: np.ndarray  # (M,) sonar index
     ranges: np.ndarray  # (M,)
+    reading: int  # how many readings the buffer had been given before this one
 
 
 class ScanBuffer:
@@ -103,13 +106,15 @@ class ScanBuffer:
         self._travelled = 0.0
         self._turned = 0.0
         self._last_pose: np.ndarray | None = None
+        self._readings = 0
 
     def __len__(self) -> int:
         return self._n_points
 
-    def clear(self) -> None:
-        self._entries.clear()
-        self._n_points = 0
+    def clear(self, keep_readings: int = 0) -> None:
+        """Drop the points, all but those of the last ``keep_readings`` readings."""
+        while self._entries and self._entries[0].reading < self._readings - keep_readings:
+            self._n_points -= len(self._entries.popleft().pts_odom)
 
     def add(self, odom_pose: np.ndarray, odom_cov: np.ndarray, ranges: np.ndarray) -> None:
         """Store one reading taken at the odometry pose ``odom_pose``."""
@@ -131,6 +136,7 @@ class ScanBuffer:
                     cov,
                     idx,
                     ranges[idx],
+                    self._readings,
                 )
             )
             self._n_points += len(pts)
@@ -140,6 +146,7 @@ class ScanBuffer:
             or len(self) > self.cfg.max_points
         ):
             self._n_points -= len(self._entries.popleft().pts_odom)
+        self._readings += 1
 
     def points(self, odom_pose: np.ndarray, odom_cov: np.ndarray) -> BufferPoints:
         """All buffered points in the current base frame, with covariances that include the
@@ -156,6 +163,7 @@ class ScanBuffer:
                 np.zeros(0),
                 np.zeros((0, 2, 2)),
                 np.zeros(0),
+                empty,
             )
         odom_pose = np.asarray(odom_pose, dtype=float)
         inv = geo.inverse(odom_pose)
@@ -196,4 +204,5 @@ class ScanBuffer:
             np.concatenate([e.ranges for e in entries]),
             d_pos,
             var_th,
+            self._readings - 1 - np.array([e.reading for e in entries])[order],
         )

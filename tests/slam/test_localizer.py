@@ -10,7 +10,14 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from slam.lines import Line
-from slam.localizer import Localizer, LocalizerConfig, scene_line_map, snap_wall, wall_in_f0
+from slam.localizer import (
+    Localizer,
+    LocalizerConfig,
+    LocalizerOutput,
+    scene_line_map,
+    snap_wall,
+    wall_in_f0,
+)
 
 
 @given(
@@ -83,3 +90,68 @@ def test_a_line_carries_the_drift_its_points_share(robot):
     assert out.cov[1, 1] == pytest.approx(1e-6 + n @ d_pos @ n + floor_r)
     fresh = loc._inflate(line, 1.0, (np.zeros((2, 2)), 0.0))
     assert fresh.cov[0, 0] == pytest.approx(1e-6 + floor_a)
+
+
+def _lost_localizer(robot, occupied: bool) -> Localizer:
+    """Tracking at (2.2, 2.1, 20 deg) while the robot is at (2, 2, 0), lost, with a grid that
+    has walls at x = 3 m and y = 1 m (or, ``occupied`` False, that saw only free space)."""
+    from slam.grid import GridConfig, OccupancyGrid
+
+    cfg = LocalizerConfig(divergence_fresh_readings=80, relocalise_heading=True)
+    loc = Localizer(robot, cfg, start_f0=np.array([2.2, 2.1, math.radians(20.0)]))
+    grid = OccupancyGrid(
+        (0.0, 4.0, 0.0, 4.0),
+        GridConfig(margin_m=0.0),
+        robot.sonar_xy,
+        robot.sonar_yaw,
+        math.radians(15.0),
+        1.0,
+    )
+    grid.logodds[:] = -1.0
+    if occupied:
+        r, c = grid.cell_of(np.array([3.025, 1.025]))
+        grid.logodds[:, c] = grid.logodds[r, :] = 3.0
+    loc.grid, loc.lost = grid, True
+    loc._old_maps.extend([grid.logodds.copy()] * 2)
+    return loc
+
+
+def test_a_lost_filter_takes_the_heading_its_lines_and_the_map_agree_on(robot):
+    loc = _lost_localizer(robot, occupied=True)
+    # The two walls seen from the true pose, in the base frame: both 20 deg off the axes in
+    # the estimate's frame.
+    lines = [
+        Line(0.0, 1.0, np.diag([1e-4, 1e-4]), 80, -0.5, 0.5),
+        Line(-math.pi / 2, 1.0, np.diag([1e-4, 1e-4]), 80, -0.8, 0.8),
+    ]
+    pts = np.vstack(
+        [
+            np.column_stack([np.full(20, 1.0), np.linspace(-0.5, 0.5, 20)]),
+            np.column_stack([np.linspace(-0.8, 0.8, 20), np.full(20, -1.0)]),
+        ]
+    )
+    for k in range(loc.cfg.relocalise_heading_extractions):
+        out = LocalizerOutput(np.zeros(3), True, None, None)
+        loc._relocalise_heading(lines, pts, out)
+        assert (loc.heading_relocalisations == 1) == (
+            k == loc.cfg.relocalise_heading_extractions - 1
+        )
+    assert [e[0] for e in out.events] == ["relocalised"]
+    assert loc.ekf.pose[:2] == pytest.approx([2.0, 2.0], abs=0.05)
+    assert math.degrees(loc.ekf.pose[2]) == pytest.approx(0.0, abs=0.5)
+    # The turn was taken from the lines: the heading variance is theirs, the position's the
+    # match's (a corner pins both coordinates).
+    assert math.sqrt(loc.ekf.cov[2, 2]) == pytest.approx(0.01)
+    assert np.sqrt(np.linalg.eigvalsh(loc.ekf.cov[:2, :2])).max() < 0.1
+
+
+def test_a_turn_the_map_does_not_support_is_refused(robot):
+    loc = _lost_localizer(robot, occupied=False)
+    lines = [Line(0.0, 1.0, np.diag([1e-4, 1e-4]), 80, -0.5, 0.5)]
+    pts = np.column_stack([np.full(20, 1.0), np.linspace(-0.5, 0.5, 20)])
+    before = loc.ekf.pose.copy()
+    for _ in range(loc.cfg.relocalise_heading_extractions):
+        out = LocalizerOutput(np.zeros(3), True, None, None)
+        loc._relocalise_heading(lines, pts, out)
+    assert [e[0] for e in out.events] == ["relocalise_refused"]
+    assert loc.heading_relocalisations == 0 and loc.ekf.pose == pytest.approx(before)

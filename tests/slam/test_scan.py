@@ -57,3 +57,20 @@ def test_buffer_registers_points_by_odometry_and_forgets_by_distance(small_room,
     # Older points carry more odometry drift.
     first, last = order == order.min(), order == order.max()
     assert np.trace(cov[first][0]) >= np.trace(cov[last][0]) - 1e-12
+
+
+def test_points_know_their_age_and_a_clear_can_keep_the_newest(robot):
+    buf = ScanBuffer(ScanConfig(), robot.sonar_xy, robot.sonar_yaw)
+    ranges = np.full(16, np.inf)
+    ranges[3] = 0.5
+    none = np.full(16, np.inf)
+    pose, cov = np.zeros(3), np.zeros((3, 3))
+    for k in range(10):  # a return at readings 0, 2, 4, 6, 8; nothing at the odd ones
+        buf.add(pose, cov, ranges if k % 2 == 0 else none)
+    bp = buf.points(pose, cov)
+    assert sorted(bp.age.tolist()) == [1, 3, 5, 7, 9]
+    buf.clear(keep_readings=4)  # the readings 6..9 stay: the returns of 6 and 8
+    assert len(buf) == 2
+    assert sorted(buf.points(pose, cov).age.tolist()) == [1, 3]
+    buf.clear()
+    assert len(buf) == 0 and len(buf.points(pose, cov).age) == 0
