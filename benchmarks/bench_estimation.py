@@ -34,6 +34,7 @@ from slam.segment import SegmentConfig, split_and_merge
 
 TARGET_SCANS_PER_S = 2_000
 TARGET_EKF_US = 100.0
+REPEATS = 7  # the EKF step is timed as the best of this many passes (timeit's rule)
 N_BEAMS = 722
 
 
@@ -102,14 +103,14 @@ def bench_ekf() -> None:
     n, fused = 2000, 0
     obs = [[_observed(pose, m, rng) for m in ekf.map] for _ in range(n)]
     best = math.inf
-    for _ in range(3):
+    for _ in range(REPEATS):
         ekf.kf.x, ekf.kf.P = pose.reshape(3, 1).copy(), np.diag([1e-4, 1e-4, 1e-4])
         t0 = time.perf_counter()
         for lines in obs:
             ekf.predict(1e-4, 1e-4)
             fused += len(ekf.update(lines))
         best = min(best, (time.perf_counter() - t0) / n)
-    share = fused / (3 * 2 * n)
+    share = fused / (REPEATS * 2 * n)
     assert share > 0.9, f"only {100 * share:.0f} % of the lines matched"
     us = 1e6 * best
     print(

@@ -28,6 +28,7 @@ update (chi-square gate with 1 degree of freedom) keeps the heading between map 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,30 +160,44 @@ class LineEKF:
         """Gated, one-to-one pairing of observed lines with map lines."""
         cands = []
         P = self.kf.P
-        x = self.pose
+        x0, x1, th = (float(v) for v in self.kf.x[:, 0])
         ends: list[np.ndarray] | None = None  # observations' end points in F0, when needed
         margin = self.extent_margin_m + 3.0 * math.sqrt(max(P[0, 0], P[1, 1]))
+        p00, p01, p02 = float(P[0, 0]), float(P[0, 1]), float(P[0, 2])
+        p11, p12, p22 = float(P[1, 1]), float(P[1, 2]), float(P[2, 2])
+        obs_cov = [(float(o.cov[0, 0]), float(o.cov[0, 1]), float(o.cov[1, 1])) for o in lines]
         for j, m in enumerate(self.map):
-            if not m.seen_from(x):
+            # predict_line, observation_cov and H P H^T written out for the 2 x 2 gate (the
+            # update itself goes through filterpy with the matrices).
+            ca, sa = math.cos(m.alpha), math.sin(m.alpha)
+            r = m.r - (x0 * ca + x1 * sa)
+            if m.facing * r <= 0.0:
                 continue  # the robot is behind this face of the wall
-            z_hat, H = predict_line(x, m)
-            HPH = H @ P @ H.T
+            z0, z1, sign = wrap_angle(m.alpha - th), r, 1.0
+            if r < 0.0:
+                z0, z1, sign = wrap_angle(z0 + math.pi), -r, -1.0
+            s00 = p22
+            s01 = sign * (ca * p02 + sa * p12)
+            s11 = ca * ca * p00 + 2.0 * ca * sa * p01 + sa * sa * p11
+            if m.cov is not None:
+                c00, c01, c11 = float(m.cov[0, 0]), float(m.cov[0, 1]), float(m.cov[1, 1])
+                j10, j11 = sign * (x0 * sa - x1 * ca), sign
+                s00 += c00
+                s01 += c00 * j10 + c01 * j11
+                s11 += j10 * j10 * c00 + 2.0 * j10 * j11 * c01 + j11 * j11 * c11
             for i, obs in enumerate(lines):
                 if m.t0 is not None:
                     # Only walls the observation overlaps (up to a margin that grows with the
                     # pose uncertainty): a chair's edge is not the far end of the partition.
                     if ends is None:
-                        ends = [_to_f0(x, o.endpoints()) for o in lines]
+                        ends = [_to_f0(self.kf.x[:, 0], o.endpoints()) for o in lines]
                     t = m.along(ends[i])
                     if t.max() < m.t0 - margin or t.min() > m.t1 + margin:
                         continue
-                v0, v1 = wrap_angle(obs.alpha - float(z_hat[0])), obs.r - float(z_hat[1])
-                S = HPH + observation_cov(x, m, obs)
-                # v^T S^-1 v for the 2 x 2 S, in closed form
-                det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-                d2 = float(
-                    (S[1, 1] * v0 * v0 - (S[0, 1] + S[1, 0]) * v0 * v1 + S[0, 0] * v1 * v1) / det
-                )
+                v0, v1 = wrap_angle(obs.alpha - z0), obs.r - z1
+                r00, r01, r11 = obs_cov[i]
+                a, b, d = s00 + r00, s01 + r01, s11 + r11
+                d2 = (d * v0 * v0 - 2.0 * b * v0 * v1 + a * v1 * v1) / (a * d - b * b)
                 if d2 <= self.gate:
                     cands.append((d2, i, j))
         cands.sort()
@@ -190,7 +205,7 @@ class LineEKF:
         if self.reject_ambiguous:
             # An observation that two walls could explain is left out: with a wide gate the
             # nearer one is not reliably the right one.
-            per_obs = np.bincount([i for _, i, _ in cands], minlength=len(lines))
+            per_obs = Counter(i for _, i, _ in cands)
             cands = [c for c in cands if per_obs[c[1]] == 1]
         for d2, i, j in cands:
             if i in used_obs or j in used_map:
@@ -206,13 +221,14 @@ class LineEKF:
         for match in self.associate(lines):
             obs, m = lines[match.observation], self.map[match.map_index]
             # filterpy evaluates both at the prior state: predict the line once.
-            z_hat, H = predict_line(self.pose, m)
+            prior = self.pose
+            z_hat, H = predict_line(prior, m)
             z = np.array([[obs.alpha], [obs.r]])
             self.kf.update(
                 z,
                 lambda x, H=H: H,
                 lambda x, z_hat=z_hat: z_hat.reshape(2, 1),
-                R=observation_cov(self.pose, m, obs),
+                R=observation_cov(prior, m, obs),
                 residual=lambda a, b: _residual(a[:, 0], b[:, 0]).reshape(2, 1),
             )
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from slam.ekf import LineEKF, MapLine, predict_line
@@ -215,3 +215,45 @@ def test_relocalising_takes_the_position_and_keeps_the_heading(robot):
     np.testing.assert_allclose(ekf.pose, [3.0, -1.0, 0.4])
     np.testing.assert_allclose(ekf.cov[:2, :2], R)
     assert ekf.cov[2, 2] == 0.003 and np.all(ekf.cov[:2, 2] == 0)
+
+
+@given(
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-math.pi, math.pi),
+    st.floats(-math.pi, math.pi),
+    st.floats(0.0, 4.0),
+    st.booleans(),
+    st.integers(0, 2**31),
+)
+def test_the_gate_written_out_equals_the_matrix_form(x, y, th, a, r, map_cov, seed):
+    # associate() computes v^T (H P H^T + R) v with scalars; the reference is the matrix
+    # form of predict_line and observation_cov that the update uses.
+    from slam.ekf import observation_cov
+
+    rng = np.random.default_rng(seed)
+    L = rng.standard_normal((3, 3)) * 0.1
+    P = L @ L.T + 1e-4 * np.eye(3)
+    m = MapLine(a, r, "wall", cov=np.diag([1e-4, 4e-4]) + 5e-5 if map_cov else None)
+    pose = np.array([x, y, th])
+    z_hat, H = predict_line(pose, m)
+    d = m.r - (x * math.cos(a) + y * math.sin(a))
+    assume(abs(d) > 1e-3)  # not on the wall itself
+    m.facing = 1 if d > 0 else -1
+    obs = Line(
+        float(z_hat[0] + 0.05 * rng.standard_normal()),
+        float(abs(z_hat[1] + 0.05 * rng.standard_normal())),
+        np.array([[2e-4, 3e-5], [3e-5, 1e-4]]),
+        30,
+    )
+    ekf = LineEKF(pose, P, robot=_Robot(), odometry=OdometryConfig(), gate=math.inf)
+    ekf.map = [m]
+    (match,) = ekf.associate([obs])
+    v = np.array([math.remainder(obs.alpha - z_hat[0], 2 * math.pi), obs.r - z_hat[1]])
+    S = H @ P @ H.T + observation_cov(pose, m, obs)
+    assert match.mahalanobis2 == pytest.approx(float(v @ np.linalg.solve(S, v)), rel=1e-7)
+
+
+class _Robot:
+    track_m = 0.331
+    axle_offset_m = 0.0
