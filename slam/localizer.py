@@ -32,7 +32,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from sim import geometry as geo
 from sim.compiled import CompiledScene
@@ -160,9 +160,15 @@ class LocalizerConfig(StrictModel):
         0.2,
         gt=0,
         le=1,
-        description="... and only if, turned so, the newest returns land this much more often "
-        "next to the occupied cells of the map (a fraction of those on observed cells)",
+        description="... and only if, turned so, this much more of the newest returns land "
+        "next to occupied cells of the map (fractions of all of them)",
     )
+
+    @model_validator(mode="after")
+    def _relocalise_needs_fresh(self) -> LocalizerConfig:
+        if self.relocalise_heading and self.divergence_fresh_readings is None:
+            raise ValueError("relocalise_heading needs divergence_fresh_readings")
+        return self
 
 
 @dataclass
@@ -327,7 +333,7 @@ class Localizer:
                 out.events.append(("recovered", "lines fit the map again: tracking"))
             if self._misses >= self.cfg.divergence_extractions and not self.lost:
                 self._diverged(out)
-            elif self.lost and not fresh_fit and self.cfg.relocalise_heading and n_fresh:
+            elif self.lost and not fresh_fit and self.cfg.relocalise_heading:
                 newest = bp.pts[bp.age < n_fresh]
                 self._relocalise_heading([lines[i] for i in sorted(fresh)], newest, out)
         if self.known_map is None and not self.lost and (consistent or not self.cfg.axis_heading):

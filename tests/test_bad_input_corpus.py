@@ -45,6 +45,15 @@ def _case_config_is_binary(tmp):
     return "slam.run", ["--config", tmp / "cfg.yaml", "--out", tmp / "o"], "cfg.yaml"
 
 
+def _case_relocalisation_without_its_divergence_window(tmp):
+    (tmp / "cfg.yaml").write_text("localisation:\n  relocalise_heading: true\n")
+    return (
+        "slam.run",
+        ["--config", tmp / "cfg.yaml", "--out", tmp / "o"],
+        "relocalise_heading needs divergence_fresh_readings",
+    )
+
+
 def _case_out_is_a_file(tmp):
     (tmp / "taken").write_text("keep me\n")
     return (
@@ -124,6 +133,7 @@ def _case_truncated_covariances(tmp, run_folder):
 CASES = [
     _case_config_is_a_folder,
     _case_config_is_binary,
+    _case_relocalisation_without_its_divergence_window,
     _case_out_is_a_file,
     _case_out_below_a_file,
     _case_port_out_of_range,
