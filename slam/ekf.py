@@ -167,8 +167,9 @@ class LineEKF:
         p11, p12, p22 = float(P[1, 1]), float(P[1, 2]), float(P[2, 2])
         obs_cov = [(float(o.cov[0, 0]), float(o.cov[0, 1]), float(o.cov[1, 1])) for o in lines]
         for j, m in enumerate(self.map):
-            # predict_line, observation_cov and H P H^T written out for the 2 x 2 gate (the
-            # update itself goes through filterpy with the matrices).
+            # predict_line, observation_cov and H P H^T written out for the 2 x 2 gate, with P
+            # and the (alpha, r) covariances symmetric (the update itself goes through
+            # filterpy with the matrices).
             ca, sa = math.cos(m.alpha), math.sin(m.alpha)
             r = m.r - (x0 * ca + x1 * sa)
             if m.facing * r <= 0.0:
