@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from pydantic import Field, model_validator
 
@@ -190,30 +191,29 @@ class OccupancyGrid:
     def occupied(self) -> np.ndarray:
         return self.logodds > logit(self.cfg.occupied_thresh)
 
+    def near_occupied(self, logodds: np.ndarray | None = None) -> np.ndarray:
+        """Cells within a cell (3 x 3) of an occupied one, of the map or of an earlier copy of
+        its ``logodds``."""
+        logodds = self.logodds if logodds is None else logodds
+        occ = (logodds > logit(self.cfg.occupied_thresh)).astype(np.uint8)
+        return cv2.dilate(occ, np.ones((3, 3), np.uint8)).astype(bool)
+
     def support(
         self,
         pose: np.ndarray,
         pts_base: np.ndarray,
-        logodds: np.ndarray | None = None,
+        near: np.ndarray,
         search_m: float = 0.0,
         tie: float = 0.05,
     ) -> tuple[float, np.ndarray, np.ndarray]:
-        """How well sonar returns (M, 2) in the base frame agree with the map (or an earlier
-        copy of its ``logodds``) seen from F0 pose ``pose``: the fraction of them within a cell
-        of an occupied cell, the position and a 2 x 2 covariance. With ``search_m``: the best
-        fraction over the positions within that distance (whole cells), and the mean and
-        spread of the positions within ``tie`` of it (a single wall leaves the position along
-        it open)."""
-        logodds = self.logodds if logodds is None else logodds
-        occ = logodds > logit(self.cfg.occupied_thresh)
-        near = occ.copy()  # within a cell of an occupied one
-        near[1:] |= occ[:-1]
-        near[:-1] |= occ[1:]
-        near[:, 1:] |= near[:, :-1].copy()
-        near[:, :-1] |= near[:, 1:].copy()
+        """How well sonar returns (M, 2) in the base frame agree with a map seen from F0 pose
+        ``pose``: the fraction of them on ``near`` cells (``near_occupied``), the position and
+        a 2 x 2 covariance. With ``search_m``: the best fraction over the positions within
+        that distance (whole cells), and the mean and spread of the positions within ``tie``
+        of it (a single wall leaves the position along it open)."""
         n = math.floor(search_m / self.resolution)
-        d = np.arange(-n, n + 1)
-        di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+        steps = np.arange(-n, n + 1)
+        di, dj = (a.ravel() for a in np.meshgrid(steps, steps, indexing="ij"))
         rc = self.cell_of(geo.transform_points(pose, pts_base))
         rows = rc[None, :, 0] + di[:, None]  # (shifts, M)
         cols = rc[None, :, 1] + dj[:, None]
@@ -223,8 +223,8 @@ class OccupancyGrid:
         best = float(score.max())
         shifts = self.resolution * np.column_stack([dj, di]).astype(float)[score >= best - tie]
         mid = shifts.mean(axis=0)
-        d = shifts - mid
-        cov = d.T @ d / len(d) + self.resolution**2 / 12.0 * np.eye(2)
+        dev = shifts - mid
+        cov = dev.T @ dev / len(dev) + self.resolution**2 / 12.0 * np.eye(2)
         return best, np.asarray(pose[:2], dtype=float) + mid, cov
 
 

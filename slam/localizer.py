@@ -219,9 +219,10 @@ class Localizer:
         self._offsets: list[float] = []  # while lost: the lines' common offset from the axes
         self.heading_relocalisations = 0
         # The map the heading re-localisation is checked against (the pipeline's online grid),
-        # and copies of it 10-20 s old: the newest returns were mapped with the doubtful pose.
+        # and its cells next to occupied ones as they were 10-20 s ago: the newest returns were
+        # mapped with the doubtful pose.
         self.grid: OccupancyGrid | None = None
-        self._old_maps: deque[np.ndarray] = deque(maxlen=2)
+        self._old_near: deque[np.ndarray] = deque(maxlen=2)
         if start_f0 is not None:
             cov = np.diag(
                 [cfg.start_sigma_m**2, cfg.start_sigma_m**2, math.radians(cfg.start_sigma_deg) ** 2]
@@ -269,7 +270,7 @@ class Localizer:
             and self.grid is not None
             and self._k % self.cfg.relocalise_map_age_readings == 0
         ):
-            self._old_maps.append(self.grid.logodds.copy())
+            self._old_near.append(self.grid.near_occupied())
         ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
@@ -390,10 +391,10 @@ class Localizer:
         if len(self._offsets) < self.cfg.relocalise_heading_extractions:
             return
         self._offsets = []
-        if self.grid is None or len(self._old_maps) < 2 or len(newest) < 2:
+        if self.grid is None or len(self._old_near) < 2 or len(newest) < 2:
             return
         turned = np.array([*self.ekf.pose[:2], th - mean])
-        r, old = self.cfg.relocalise_search_m, self._old_maps[0]
+        r, old = self.cfg.relocalise_search_m, self._old_near[0]
         now, _, _ = self.grid.support(self.ekf.pose, newest, old, r)
         new, xy, cov = self.grid.support(turned, newest, old, r)
         turn = f"heading turn by {-math.degrees(mean):+.1f} deg"

@@ -133,18 +133,19 @@ def _walls_grid() -> OccupancyGrid:
 
 def test_map_support_finds_the_position_and_leaves_it_open_along_a_single_wall():
     g = _walls_grid()
+    near = g.near_occupied()
     wall = np.column_stack([np.full(20, 1.0), np.linspace(-0.5, 0.5, 20)])  # x = 3 ahead
     corner = np.vstack([wall, np.column_stack([np.linspace(-0.8, 0.8, 20), np.full(20, -1.0)])])
     true = np.array([2.0, 2.0, 0.0])
-    assert g.support(true, corner)[0] == pytest.approx(1.0)
+    assert g.support(true, corner, near)[0] == pytest.approx(1.0)
     # The heading is right, the position 20 cm off in x and 15 cm in y: the search finds it.
     off = np.array([1.8, 2.15, 0.0])
-    score, xy, cov = g.support(off, corner, search_m=0.3)
+    score, xy, cov = g.support(off, corner, near, search_m=0.3)
     assert score == pytest.approx(1.0) and xy == pytest.approx(true[:2], abs=RES)
     assert np.sqrt(np.linalg.eigvalsh(cov)).max() < RES
     # One wall only (x = 3): x is found, y is left open (the spread runs along the wall).
-    score, xy, cov = g.support(off, wall, search_m=0.3)
+    score, xy, cov = g.support(off, wall, near, search_m=0.3)
     assert score == pytest.approx(1.0) and xy[0] == pytest.approx(2.0, abs=RES)
     assert math.sqrt(cov[1, 1]) > 0.1 > math.sqrt(cov[0, 0])
     # A turned heading puts the returns in free space.
-    assert g.support(np.array([2.0, 2.0, 0.35]), corner, search_m=0.3)[0] < 0.5
+    assert g.support(np.array([2.0, 2.0, 0.35]), corner, near, search_m=0.3)[0] < 0.5

@@ -112,7 +112,7 @@ def _lost_localizer(robot, occupied: bool) -> Localizer:
         r, c = grid.cell_of(np.array([3.025, 1.025]))
         grid.logodds[:, c] = grid.logodds[r, :] = 3.0
     loc.grid, loc.lost = grid, True
-    loc._old_maps.extend([grid.logodds.copy()] * 2)
+    loc._old_near.extend([grid.near_occupied()] * 2)
     return loc
 
 
