@@ -83,6 +83,7 @@ class Simulator:
         self._blocking_grid = SegmentGrid.build(
             scene.blocking, scene.bounds, robot.footprint_radius_m + 0.05
         )
+        self._mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
         self._blocking_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._footprint_r2 = robot.footprint_radius_m**2
         d = cfg.drive
@@ -113,10 +114,10 @@ class Simulator:
 
     def step(self, wheel_cmd: np.ndarray) -> SensorFrame:
         cmd = np.asarray(wheel_cmd, dtype=float)
-        if cmd.shape != (2,) or not np.all(np.isfinite(cmd)):
+        if cmd.shape != (2,) or not (math.isfinite(cmd[0]) and math.isfinite(cmd[1])):
             raise ValueError(f"wheel command must be 2 finite numbers, got {wheel_cmd!r}")
         limit = self.robot.max_wheel_speed_rad_s
-        self._queue.append(np.clip(cmd, -limit, limit))
+        self._queue.append(np.minimum(np.maximum(cmd, -limit), limit))
         target = self._queue.popleft()
         amax = self.cfg.drive.max_wheel_accel_rad_s2
         if amax is not None:
@@ -205,17 +206,8 @@ class Simulator:
             self._blocking_cache[cell] = arrays
         return arrays
 
-    def sensor_poses(self, pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (S, 2) and beam yaws (S,) of the sonars at ``pose`` (default: now)."""
-        pose = self.pose if pose is None else pose
-        return (
-            geo.transform_points(pose, self.robot.sonar_xy),
-            pose[2] + self.robot.sonar_yaw,
-        )
-
     def _frame(self, collided: bool, contacts: tuple[str, ...]) -> SensorFrame:
-        xy, yaw = self.sensor_poses()
-        exact = self.sonar.exact(xy, yaw, base_xy=self.pose)
+        exact = self.sonar.exact_mounted(self._mounts, self.pose)
         ranges = self.sonar.add_noise(exact, self.rng)
         faults = self.cfg.faults
         if faults.sensor:

@@ -1,4 +1,4 @@
-"""Sonar ring model: CoppeliaSim's "exact" cone proximity sensor, vectorised, plus noise.
+"""Sonar ring model: CoppeliaSim's "exact" cone proximity sensor, compiled, plus noise.
 
 Each sensor reports the distance to the closest surface point that lies inside its cone
 (half-angle ``cone_half_angle_deg`` about the beam axis) and whose surface normal is within
@@ -13,6 +13,10 @@ the closest point of that interval is the clamped foot of the perpendicular. The
 distance point is also the one that passes the distance bound most easily, so testing it alone
 is exact. Closed form for an infinite wall at angle phi between beam and wall normal:
 phi <= 15 deg -> d_perp; 15 < phi <= 60 deg -> d_perp / cos(phi - 15 deg); phi > 60 deg -> inf.
+
+The kernel is compiled with numba: a loop over sensors and the broad phase's segments with
+early exits takes about 2 us for the ring, where the same test written as numpy array
+operations took 40 us, most of it the overhead of 25 small operations.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 from pydantic import Field, model_validator
 
@@ -81,29 +86,86 @@ class SonarConfig(StrictModel):
 
 @dataclass(frozen=True)
 class SegmentBatch:
-    """Segments prepared for ``cone_ranges``: starts A, vectors D, unit normals N (K, 2) and
-    the per-segment products it needs (K,). Built once per broad-phase cell."""
+    """Segments prepared for ``cone_ranges``, one row (9,) each: start A, vector D, a unit
+    normal N (either side), then A . D, 1 / |D|^2 and N . A. Built once per broad-phase
+    cell."""
 
-    a_t: np.ndarray  # (2, K) starts, transposed for the matrix products
-    d_t: np.ndarray  # (2, K) segment vectors
-    n_t: np.ndarray  # (2, K) unit normals (either side)
-    ad: np.ndarray  # A . D
-    inv_len2: np.ndarray  # 1 / |D|^2
-    na: np.ndarray  # N . A
+    rows: np.ndarray  # (K, 9)
 
     @classmethod
     def from_arrays(cls, a: np.ndarray, d: np.ndarray, n: np.ndarray) -> SegmentBatch:
-        return cls(
-            a_t=np.ascontiguousarray(a.T),
-            d_t=np.ascontiguousarray(d.T),
-            n_t=np.ascontiguousarray(n.T),
-            ad=np.einsum("ij,ij->i", a, d),
-            inv_len2=1.0 / np.einsum("ij,ij->i", d, d),
-            na=np.einsum("ij,ij->i", n, a),
+        a, d, n = (np.asarray(x, dtype=float).reshape(-1, 2) for x in (a, d, n))
+        rows = np.column_stack(
+            [
+                a,
+                d,
+                n,
+                np.einsum("ij,ij->i", a, d),
+                1.0 / np.einsum("ij,ij->i", d, d),
+                np.einsum("ij,ij->i", n, a),
+            ]
         )
+        return cls(np.ascontiguousarray(rows))
 
     def __len__(self) -> int:
-        return self.ad.shape[0]
+        return self.rows.shape[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
+    """Cone readings of sensors mounted at ``mounts`` (S, 3: x, y, yaw) on a body at ``pose``,
+    against the rows of a ``SegmentBatch``; readings closer than ``r_min`` are ``inf``.
+
+    For each sensor the cone is the intersection of the half-planes {q : e . q <= 0} of its two
+    edges (outward normals e); a segment point A + t D lies inside when
+    e . (A - s) + t e . D <= 0 for both edges, an interval [t_lo, t_hi] of t. Its point closest
+    to the sensor is the foot of the perpendicular clamped into that interval.
+    """
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    r_max2 = r_max * r_max
+    cos2 = cos_inc * cos_inc
+    for i in range(mounts.shape[0]):
+        sx = pose[0] + c * mounts[i, 0] - s * mounts[i, 1]
+        sy = pose[1] + s * mounts[i, 0] + c * mounts[i, 1]
+        yaw = pose[2] + mounts[i, 2]
+        l0, l1 = -math.sin(yaw + half), math.cos(yaw + half)  # left edge's outward normal
+        r0, r1 = math.sin(yaw - half), -math.cos(yaw - half)  # right edge's
+        ls, rs = l0 * sx + l1 * sy, r0 * sx + r1 * sy
+        best = np.inf
+        for k in range(seg.shape[0]):
+            a0, a1, d0, d1 = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
+            t_lo, t_hi = 0.0, 1.0
+            # Left edge, then right edge; an edge parallel to the segment (e . D = 0) keeps
+            # all of it or none, by the side A is on.
+            cd = l0 * d0 + l1 * d1
+            c0 = ls - (l0 * a0 + l1 * a1)
+            if cd < 0.0:
+                t_lo = max(t_lo, c0 / cd)
+            elif cd > 0.0:
+                t_hi = min(t_hi, c0 / cd)
+            elif c0 < 0.0:
+                continue
+            cd = r0 * d0 + r1 * d1
+            c0 = rs - (r0 * a0 + r1 * a1)
+            if cd < 0.0:
+                t_lo = max(t_lo, c0 / cd)
+            elif cd > 0.0:
+                t_hi = min(t_hi, c0 / cd)
+            elif c0 < 0.0:
+                continue
+            if t_lo > t_hi:
+                continue
+            t = min(max(((sx * d0 + sy * d1) - seg[k, 6]) * seg[k, 7], t_lo), t_hi)
+            px = a0 + t * d0 - sx
+            py = a1 + t * d1 - sy
+            dist2 = px * px + py * py
+            if dist2 > r_max2 or dist2 >= best:
+                continue
+            h = seg[k, 8] - (sx * seg[k, 4] + sy * seg[k, 5])  # signed distance to the line
+            if dist2 * cos2 <= h * h * (1.0 + 1e-12):
+                best = dist2
+        r = math.sqrt(best)
+        out[i] = np.inf if r < r_min else r
 
 
 def cone_ranges(
@@ -113,48 +175,34 @@ def cone_ranges(
     half_angle: float,
     cos_incidence: float,
     range_max: float,
+    body_pose: np.ndarray | None = None,
+    range_min: float = 0.0,
 ) -> np.ndarray:
-    """Noise-free cone readings before the minimum-range rule.
+    """Noise-free cone readings.
 
     Args:
-        sensor_xy: sensor positions (S, 2) [m], world frame.
-        sensor_yaw: beam directions (S,) [rad], world frame.
-        seg: the candidate surface segments (both faces are detected).
+        sensor_xy: sensor positions (S, 2) [m], in the frame of ``body_pose`` (default: world).
+        sensor_yaw: beam directions (S,) [rad], same frame.
+        seg: the candidate surface segments, world frame (both faces are detected).
         half_angle: cone half-angle [rad] (< pi/2); cos_incidence: cos of the incidence limit.
-        range_max: cone length [m].
+        range_max: cone length [m]; range_min: closer readings are ``inf`` too.
+        body_pose: pose of the sensors' frame in the world (a robot's pose), or None.
 
     Returns:
         Distance of the closest qualifying surface point per sensor (S,) [m], ``inf`` if none.
     """
-    n_s = len(sensor_xy)
-    if len(seg) == 0:
-        return np.full(n_s, np.inf)
-    # The cone is {q : e . q <= 0} for the outward normals e of its two edges (rows: S left
-    # edges, then S right edges); together they also exclude the half-plane behind the sensor.
-    left, right = sensor_yaw + half_angle, sensor_yaw - half_angle
-    e = np.empty((2 * n_s, 2))
-    e[:n_s, 0], e[:n_s, 1] = -np.sin(left), np.cos(left)
-    e[n_s:, 0], e[n_s:, 1] = np.sin(right), -np.cos(right)
-    s2 = np.concatenate([sensor_xy, sensor_xy])
-    # Constraint e . (A - s) + t e . D <= 0 for the segment point A + t D.
-    neg_c0 = (e[:, 0] * s2[:, 0] + e[:, 1] * s2[:, 1])[:, None] - e @ seg.a_t
-    cd = e @ seg.d_t
-    cd[cd == 0.0] = 1e-300  # parallel to a cone edge: the sign of c0 decides, as it should
-    t = neg_c0 / cd
-    lo = np.where(cd < 0.0, t, 0.0)
-    hi = np.where(cd > 0.0, t, 1.0)
-    t_lo = np.maximum(np.maximum(lo[:n_s], lo[n_s:]), 0.0)
-    t_hi = np.minimum(np.minimum(hi[:n_s], hi[n_s:]), 1.0)
-    # Closest point of the line to the sensor, clamped into the cone interval.
-    sd = sensor_xy @ seg.d_t
-    t_star = np.minimum(np.maximum((sd - seg.ad) * seg.inv_len2, t_lo), t_hi)
-    px = seg.a_t[0] + t_star * seg.d_t[0] - sensor_xy[:, 0, None]
-    py = seg.a_t[1] + t_star * seg.d_t[1] - sensor_xy[:, 1, None]
-    dist2 = px * px + py * py
-    h = seg.na - sensor_xy @ seg.n_t  # signed perpendicular distance of the sensor to each line
-    ok = (t_lo <= t_hi) & (dist2 <= range_max * range_max)
-    ok &= dist2 * (cos_incidence * cos_incidence) <= h * h * (1.0 + 1e-12)
-    return np.sqrt(np.min(dist2, axis=1, initial=np.inf, where=ok))
+    pose = _ORIGIN if body_pose is None else np.asarray(body_pose, dtype=float)
+    mounts = np.column_stack([sensor_xy, sensor_yaw]).astype(float)
+    return _cone_ranges(pose, mounts, seg, half_angle, cos_incidence, range_min, range_max)
+
+
+def _cone_ranges(pose, mounts, seg, half, cos_inc, r_min, r_max) -> np.ndarray:
+    out = np.empty(mounts.shape[0])
+    _cone_kernel(pose, mounts, seg.rows, half, cos_inc, r_min, r_max, out)
+    return out
+
+
+_ORIGIN = np.zeros(3)
 
 
 class SonarModel:
@@ -184,18 +232,35 @@ class SonarModel:
             self._cache[cell] = batch
         return batch
 
-    def exact(self, sensor_xy: np.ndarray, sensor_yaw: np.ndarray, base_xy=None) -> np.ndarray:
-        """Noise-free readings (S,) [m] for sensors at world poses; ``inf`` = no echo.
+    def exact(
+        self, sensor_xy: np.ndarray, sensor_yaw: np.ndarray, body_pose: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Noise-free readings (S,) [m]; ``inf`` = no echo.
 
-        ``base_xy`` is the robot position used for the broad phase (default: the first sensor).
+        The sensor poses are in the world frame, or mounted on a body (the robot) at
+        ``body_pose``, whose position then also picks the broad-phase cell (default: the first
+        sensor's).
         """
-        bx, by = (sensor_xy[0] if base_xy is None else base_xy)[:2]
-        batch = self._candidates(float(bx), float(by))
-        r = cone_ranges(
-            sensor_xy, sensor_yaw, batch, self._half, self._cos_inc, self.cfg.range_max_m
+        return self.exact_mounted(
+            np.column_stack([sensor_xy, sensor_yaw]).astype(float),
+            _ORIGIN if body_pose is None else np.asarray(body_pose, dtype=float),
+            sensor_xy[0] if body_pose is None else None,
         )
-        r[r < self.cfg.range_min_m] = np.inf
-        return r
+
+    def exact_mounted(self, mounts: np.ndarray, pose: np.ndarray, at=None) -> np.ndarray:
+        """``exact`` for sensors mounted at ``mounts`` (S, 3: x, y, yaw; float, contiguous) on
+        a body at ``pose`` (3,), the broad-phase cell that of ``at`` (default: the body's)."""
+        bx, by = pose[:2] if at is None else at[:2]
+        cfg = self.cfg
+        return _cone_ranges(
+            pose,
+            mounts,
+            self._candidates(float(bx), float(by)),
+            self._half,
+            self._cos_inc,
+            cfg.range_min_m,
+            cfg.range_max_m,
+        )
 
     def add_noise(self, exact: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Apply range noise and dropouts to exact readings; out-of-range results become inf."""

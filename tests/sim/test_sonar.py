@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.compiled import Segments, compile_scene
+from sim.compiled import SegmentGrid, Segments, compile_scene
 from sim.scene import parse_scene
 from sim.sonar import SONAR_PROFILES, SonarConfig, SonarModel
 
@@ -135,3 +135,74 @@ def test_no_echo_stays_no_echo(rng):
     cfg = SonarConfig(sigma_range_m=0.01)
     out = _wall_model(cfg).add_noise(np.array([np.inf, 0.5]), rng)
     assert math.isinf(out[0]) and math.isfinite(out[1])
+
+
+def _sampled_reading(s, yaw, a, b, cfg: SonarConfig, n: int = 20001) -> float:
+    """The reading by brute force: sample every segment densely and keep the closest sample
+    inside the cone, within range and within the incidence limit; closer than the minimum
+    range, it is no echo."""
+    half = math.radians(cfg.cone_half_angle_deg)
+    cos_inc = math.cos(math.radians(cfg.incidence_max_deg))
+    t = np.linspace(0.0, 1.0, n)[None, :, None]
+    p = a[:, None, :] + t * (b - a)[:, None, :]  # (K, n, 2)
+    v = p - s
+    dist = np.hypot(v[..., 0], v[..., 1])
+    bearing = np.arctan2(v[..., 1], v[..., 0]) - yaw
+    in_cone = np.abs(np.angle(np.exp(1j * bearing))) <= half
+    d = b - a
+    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.hypot(d[:, 0], d[:, 1])[:, None]
+    cos_ray = np.abs(np.einsum("knj,kj->kn", v, normal)) / np.maximum(dist, 1e-12)
+    ok = in_cone & (cos_ray >= cos_inc) & (dist <= cfg.range_max_m)
+    r = float(dist[ok].min()) if ok.any() else math.inf
+    return r if r >= cfg.range_min_m else math.inf
+
+
+def test_random_segments_match_a_brute_force_sampling():
+    # The compiled kernel against the definition, on random clutter: the kernel's reading is
+    # never farther than the closest qualifying sample, and a finite reading is backed by a
+    # sample within the sampling step (a reading the samples miss sits on a cone or incidence
+    # boundary, where a sliver of the segment qualifies).
+    cfg = SonarConfig()
+    rng = np.random.default_rng(7)
+    checked = finite = 0
+    for _ in range(60):
+        k = int(rng.integers(1, 8))
+        a = rng.uniform(-1.2, 1.2, (k, 2))
+        b = a + rng.uniform(-0.8, 0.8, (k, 2))
+        d = b - a
+        n = np.column_stack([d[:, 1], -d[:, 0]]) / np.hypot(d[:, 0], d[:, 1])[:, None]
+        model = SonarModel(cfg, Segments(a, b, n, np.arange(k)))
+        yaws = rng.uniform(-math.pi, math.pi, 8)
+        got = model.exact(np.zeros((8, 2)), yaws)
+        for yaw, r in zip(yaws, got, strict=True):
+            want = _sampled_reading(np.zeros(2), yaw, a, b, cfg)
+            step = float(np.hypot(d[:, 0], d[:, 1]).max()) / 20000
+            assert r <= want + step
+            if math.isfinite(r) and math.isfinite(want):
+                assert want - r <= 0.01
+                finite += want - r <= step + 1e-9
+            checked += 1
+    assert checked == 480 and finite > 100
+
+
+def test_mounted_sensors_read_as_the_same_sensors_in_the_world(advrob, robot):
+    # The ring given on the robot at a pose reads what the same sensors placed in the world
+    # read, with and without the broad phase.
+    cfg = SonarConfig()
+    reach = cfg.range_max_m + robot.sensing_radius_m
+    plain = SonarModel(cfg, advrob.sonar)
+    gridded = SonarModel(cfg, advrob.sonar, SegmentGrid.build(advrob.sonar, advrob.bounds, reach))
+    rng = np.random.default_rng(3)
+    seen = 0
+    for _ in range(40):
+        x0, x1, y0, y1 = advrob.bounds
+        pose = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-3.0, 3.0)])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        world_xy = pose[:2] + robot.sonar_xy @ np.array([[c, s], [-s, c]])
+        world = plain.exact(world_xy, pose[2] + robot.sonar_yaw)
+        for model in (plain, gridded):
+            mounted = model.exact(robot.sonar_xy, robot.sonar_yaw, body_pose=pose)
+            assert np.array_equal(np.isinf(world), np.isinf(mounted))
+            assert np.allclose(world[np.isfinite(world)], mounted[np.isfinite(mounted)], atol=1e-12)
+        seen += int(np.isfinite(world).sum())
+    assert seen > 40
