@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from pydantic import Field
 
-from sim.geometry import wrap_angle
+from sim.geometry import TWO_PI as _TWO_PI
 from sim.strict import StrictModel
 from slam.lines import fit_line
 from slam.scan import BufferPoints
@@ -37,21 +38,52 @@ class HoughConfig(StrictModel):
     sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per return")
 
 
-def _votes(bp: BufferPoints, cfg: HoughConfig, phi_offsets: np.ndarray):
-    phi = bp.sensor_yaw[:, None] + phi_offsets[None, :]
-    rho = (
-        bp.sensor_xy[:, 0, None] * np.cos(phi)
-        + bp.sensor_xy[:, 1, None] * np.sin(phi)
-        + bp.ranges[:, None]
-    )
-    flip = rho < 0
-    phi = np.where(flip, phi + math.pi, phi)
-    rho = np.abs(rho)
-    n_phi = round(360.0 / cfg.phi_step_deg)
-    # Bin of the normal angle counted from -180 deg, modulo a full turn.
-    i = np.floor((np.degrees(wrap_angle(phi)) + 180.0) / cfg.phi_step_deg).astype(int) % n_phi
-    j = np.floor(rho / cfg.rho_step_m).astype(int)
-    return i, j, n_phi, round(cfg.rho_max_m / cfg.rho_step_m)
+@numba.njit(cache=True, nogil=True)
+def _vote_kernel(sensor_xy, sensor_yaw, ranges, offsets, phi_step_deg, rho_step, n_phi, n_rho):
+    """Each return's votes: the flat accumulator cell (N, P) of every normal angle it votes
+    for (-1 beyond ``n_rho``), and the accumulator (n_phi, n_used), whose rho columns stop
+    one past the farthest vote (the peak search scans all of it)."""
+    n, p = ranges.shape[0], offsets.shape[0]
+    ii = np.empty((n, p), dtype=np.int64)
+    jj = np.empty((n, p), dtype=np.int64)
+    j_max = -1
+    for k in range(n):
+        sx, sy, yaw, r = sensor_xy[k, 0], sensor_xy[k, 1], sensor_yaw[k], ranges[k]
+        for m in range(p):
+            phi = yaw + offsets[m]
+            rho = sx * math.cos(phi) + sy * math.sin(phi) + r
+            if rho < 0.0:  # the line's normal points the other way
+                phi = phi + math.pi
+                rho = -rho
+            # Bin of the normal angle counted from -180 deg, modulo a full turn.
+            w = (phi + math.pi) % _TWO_PI
+            if w <= 0.0:
+                w += _TWO_PI
+            deg = (w - math.pi) * (180.0 / math.pi)
+            ii[k, m] = math.floor((deg + 180.0) / phi_step_deg) % n_phi
+            j = math.floor(rho / rho_step)
+            jj[k, m] = j
+            if j < n_rho and j > j_max:
+                j_max = j
+    n_used = j_max + 2 if j_max >= 0 else 1
+    flat = np.full((n, p), -1, dtype=np.int64)
+    acc = np.zeros(n_phi * n_used, dtype=np.int64)
+    for k in range(n):
+        for m in range(p):
+            if jj[k, m] < n_rho:
+                c = ii[k, m] * n_used + jj[k, m]
+                flat[k, m] = c
+                acc[c] += 1
+    return flat, acc.reshape(n_phi, n_used)
+
+
+@numba.njit(cache=True, nogil=True)
+def _retire(acc, flat, idx):
+    """Take the votes of the returns ``idx`` out of the accumulator (flat view)."""
+    for k in idx:
+        for m in range(flat.shape[1]):
+            if flat[k, m] >= 0:
+                acc[flat[k, m]] -= 1
 
 
 def _peak(acc: np.ndarray) -> tuple[int, int, float]:
@@ -70,12 +102,16 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
     half = math.radians(hough.cone_half_angle_deg)
     step = math.radians(hough.phi_step_deg)
     offsets = np.arange(-half, half + 1e-9, step)
-    i, j, n_phi, n_rho = _votes(bp, hough, offsets)
-    ok = j < n_rho
-    # Only the rho columns that got votes: the peak search scans the whole accumulator.
-    n_used = int(j[ok].max()) + 2 if ok.any() else 1
-    flat = np.where(ok, i * n_used + j, -1)
-    acc = np.bincount(flat[ok], minlength=n_phi * n_used).reshape(n_phi, n_used)
+    flat, acc = _vote_kernel(
+        bp.sensor_xy,
+        bp.sensor_yaw,
+        bp.ranges,
+        offsets,
+        hough.phi_step_deg,
+        hough.rho_step_m,
+        round(360.0 / hough.phi_step_deg),
+        round(hough.rho_max_m / hough.rho_step_m),
+    )
     active = np.ones(len(bp.ranges), dtype=bool)
     tangents = np.zeros((len(bp.ranges), 2))
     drift_var = bp.drift_var
@@ -104,7 +140,7 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
             acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
             continue
         # Retire these returns' votes, so the next peak is another wall.
-        np.subtract.at(acc.reshape(-1), flat[idx][ok[idx]], 1)
+        _retire(acc.reshape(-1), flat, idx)
         active[idx] = False
         side = np.where(fwd[idx], 1.0, -1.0)[:, None]
         pts = bp.sensor_xy[idx] + side * bp.ranges[idx, None] * n

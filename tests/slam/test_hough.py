@@ -9,7 +9,7 @@ import numpy as np
 from sim import geometry as geo
 from sim.simulator import DriveConfig, SimConfig, Simulator
 from sim.sonar import SonarConfig
-from slam.hough import HoughConfig, hough_lines
+from slam.hough import HoughConfig, _vote_kernel, hough_lines
 from slam.lines import line_in_frame
 from slam.odometry import Odometry, OdometryConfig
 from slam.scan import ScanBuffer, ScanConfig
@@ -69,3 +69,42 @@ def test_axis_points_bias_ransac_but_not_the_hough_vote(advrob, robot):
     assert abs(partition_r(hough) - 0.197) < abs(partition_r(rs) - 0.197)
     # RANSAC also reports smear lines parallel to the wall, closer to the robot.
     assert len(rs) > len(hough)
+
+
+def _votes_numpy(sensor_xy, sensor_yaw, ranges, offsets, cfg: HoughConfig):
+    """The vote written as numpy array operations: the compiled kernel's reference."""
+    phi = sensor_yaw[:, None] + offsets[None, :]
+    rho = sensor_xy[:, 0, None] * np.cos(phi) + sensor_xy[:, 1, None] * np.sin(phi)
+    rho = rho + ranges[:, None]
+    phi = np.where(rho < 0, phi + math.pi, phi)
+    rho = np.abs(rho)
+    n_phi, n_rho = round(360.0 / cfg.phi_step_deg), round(cfg.rho_max_m / cfg.rho_step_m)
+    i = np.floor((np.degrees(geo.wrap_angle(phi)) + 180.0) / cfg.phi_step_deg).astype(int)
+    i %= n_phi
+    j = np.floor(rho / cfg.rho_step_m).astype(int)
+    ok = j < n_rho
+    n_used = int(j[ok].max()) + 2 if ok.any() else 1
+    flat = np.where(ok, i * n_used + j, -1)
+    acc = np.bincount(flat[ok], minlength=n_phi * n_used).reshape(n_phi, n_used)
+    return flat, acc
+
+
+def test_the_compiled_vote_is_the_numpy_vote_exactly(advrob, robot):
+    # Cell for cell, including returns whose tangent line passes behind the origin (flipped)
+    # and returns beyond rho_max (no vote); with the sonar buffer's own numbers.
+    rng = np.random.default_rng(5)
+    cfg = HoughConfig(rho_max_m=3.0)
+    half, step = math.radians(cfg.cone_half_angle_deg), math.radians(cfg.phi_step_deg)
+    offsets = np.arange(-half, half + 1e-9, step)
+    for n in (1, 7, 400):
+        xy = rng.uniform(-3.0, 3.0, (n, 2))
+        yaw = rng.uniform(-4.0, 4.0, n)
+        r = rng.uniform(0.05, 1.0, n)
+        flat, acc = _vote_kernel(xy, yaw, r, offsets, cfg.phi_step_deg, cfg.rho_step_m, 360, 300)
+        want_flat, want_acc = _votes_numpy(xy, yaw, r, offsets, cfg)
+        assert np.array_equal(flat, want_flat) and np.array_equal(acc, want_acc)
+        assert (flat < 0).any() or n < 400
+    bp, _ = _drive_along_partition(advrob, robot, 0)
+    got = _vote_kernel(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, 1.0, 0.01, 360, 600)
+    want = _votes_numpy(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, HoughConfig())
+    assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
