@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from pydantic import Field
 
@@ -100,33 +101,58 @@ def ransac(
     return merge_collinear(pts, cov, out, cfg)
 
 
-def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig) -> list[Segment]:
-    """Lines in ordered points (N, 2), e.g. by bearing around the robot."""
-    pts = np.asarray(pts, dtype=float)
-    step = np.hypot(*np.diff(pts, axis=0).T)  # step[i]: from point i to point i + 1
-    pieces: list[np.ndarray] = []
-    stack = [(0, len(pts))]  # pieces are runs of consecutive points, [lo, hi)
-    while stack:
-        lo, hi = stack.pop()
+@numba.njit(cache=True, nogil=True)
+def _split(pts, split_m, max_gap_m):
+    """The pieces [lo, hi) of split-and-merge's split step over ordered points (N, 2): a
+    piece is split at its point farthest from its chord while that is farther than
+    ``split_m`` (the point goes to both halves), else at its largest gap while that exceeds
+    ``max_gap_m``. Pieces come in the order a last-in-first-out stack yields them."""
+    n = pts.shape[0]
+    step = np.empty(max(n - 1, 0))  # step[i]: from point i to point i + 1
+    for i in range(n - 1):
+        step[i] = math.hypot(pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1])
+    stack = np.empty((2 * n + 2, 2), dtype=np.int64)
+    out = np.empty((n + 1, 2), dtype=np.int64)
+    stack[0, 0], stack[0, 1] = 0, n
+    top, n_out = 1, 0
+    while top > 0:
+        top -= 1
+        lo, hi = stack[top, 0], stack[top, 1]
         if hi - lo < 2:
             continue
-        run = pts[lo:hi]
-        a, b = run[0], run[-1]
-        d = b - a
-        norm = math.hypot(d[0], d[1])
-        if norm < 1e-9:
-            dist = np.hypot(*(run - a).T)
+        a0, a1 = pts[lo, 0], pts[lo, 1]
+        d0, d1 = pts[hi - 1, 0] - a0, pts[hi - 1, 1] - a1
+        norm = math.hypot(d0, d1)
+        k, far = 0, -1.0
+        for i in range(lo, hi):
+            if norm < 1e-9:
+                dist = math.hypot(pts[i, 0] - a0, pts[i, 1] - a1)
+            else:
+                dist = abs((pts[i, 0] - a0) * -d1 + (pts[i, 1] - a1) * d0) / norm
+            if dist > far:
+                k, far = i - lo, dist
+        g, widest = 0, -1.0
+        for i in range(lo, hi - 1):
+            if step[i] > widest:
+                g, widest = i - lo, step[i]
+        if far > split_m and 0 < k < hi - lo - 1:
+            stack[top, 0], stack[top, 1] = lo, lo + k + 1
+            stack[top + 1, 0], stack[top + 1, 1] = lo + k, hi
+            top += 2
+        elif widest > max_gap_m:
+            stack[top, 0], stack[top, 1] = lo, lo + g + 1
+            stack[top + 1, 0], stack[top + 1, 1] = lo + g + 1, hi
+            top += 2
         else:
-            dist = np.abs((run - a) @ np.array([-d[1], d[0]]) / norm)
-        k = int(np.argmax(dist))
-        gaps = step[lo : hi - 1]
-        if dist[k] > cfg.split_m and 0 < k < hi - lo - 1:
-            stack.extend([(lo, lo + k + 1), (lo + k, hi)])
-        elif np.any(gaps > cfg.max_gap_m):
-            cut = lo + int(np.argmax(gaps)) + 1
-            stack.extend([(lo, cut), (cut, hi)])
-        else:
-            pieces.append(np.arange(lo, hi))
+            out[n_out, 0], out[n_out, 1] = lo, hi
+            n_out += 1
+    return out[:n_out]
+
+
+def split_and_merge(pts: np.ndarray, cov: np.ndarray | None, cfg: SegmentConfig) -> list[Segment]:
+    """Lines in ordered points (N, 2), e.g. by bearing around the robot."""
+    pts = np.ascontiguousarray(pts, dtype=float)
+    pieces = [np.arange(lo, hi) for lo, hi in _split(pts, cfg.split_m, cfg.max_gap_m)]
     lines = fit_lines(pts, cov, pieces)  # every piece in one pass
     segments = [Segment(line, idx) for line, idx in zip(lines, pieces, strict=True)]
     merged = merge_collinear(pts, cov, segments, cfg)

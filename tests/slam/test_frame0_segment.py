@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from sim import geometry as geo
 from slam.frame0 import find_corner
-from slam.segment import SegmentConfig, ransac, split_and_merge
+from slam.segment import SegmentConfig, _split, ransac, split_and_merge
 
 
 def _wall_points(rng, a, b, n, sigma=0.005):
@@ -65,6 +66,52 @@ def test_split_and_merge_on_an_ordered_polyline():
     assert alphas == [0, 90]
     rs = sorted(s.line.r for s in segs)
     assert rs == pytest.approx([1.0, 2.0], abs=0.01)
+
+
+def _split_reference(pts, split_m, max_gap_m):
+    """The split step written plainly: recurse on the farther half first, as a stack would."""
+    pieces = []
+
+    def split(lo, hi):
+        if hi - lo < 2:
+            return
+        run = pts[lo:hi]
+        d = run[-1] - run[0]
+        norm = math.hypot(*d)
+        if norm < 1e-9:
+            dist = np.hypot(*(run - run[0]).T)
+        else:
+            dist = np.abs((run[:, 0] - run[0, 0]) * -d[1] + (run[:, 1] - run[0, 1]) * d[0]) / norm
+        k = int(np.argmax(dist))
+        gaps = np.hypot(*np.diff(run, axis=0).T)
+        if dist[k] > split_m and 0 < k < hi - lo - 1:
+            split(lo + k, hi)
+            split(lo, lo + k + 1)
+        elif len(gaps) and gaps.max() > max_gap_m:
+            cut = lo + int(np.argmax(gaps)) + 1
+            split(cut, hi)
+            split(lo, cut)
+        else:
+            pieces.append((lo, hi))
+
+    split(0, len(pts))
+    return pieces
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_compiled_split_is_the_plain_recursion(seed):
+    # Random polylines with corners, gaps and repeated points: the same pieces, in order.
+    rng = np.random.default_rng(seed)
+    corners = np.cumsum(rng.uniform(-1.0, 1.0, (rng.integers(2, 7), 2)), axis=0)
+    pts = np.vstack(
+        [np.linspace(a, b, rng.integers(1, 40)) for a, b in itertools.pairwise(corners)]
+    )
+    pts = pts + rng.normal(0.0, 0.01, pts.shape)
+    pts[rng.integers(0, len(pts), 3)] = pts[0]  # a chord of length zero, sometimes
+    got = _split(np.ascontiguousarray(pts), 0.05, 0.3)
+    want = _split_reference(pts, 0.05, 0.3)
+    assert [tuple(p) for p in got.tolist()] == want
+    assert len(want) >= 2
 
 
 def test_short_or_sparse_segments_are_dropped():
