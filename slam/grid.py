@@ -16,8 +16,9 @@ with Elfes' arc profile for the hit):
 near but seen beyond the 45 deg incidence limit, so ``inf`` does not mean "empty").
 
 Log-odds add up (l += inverse model - l0, with l0 = 0) and are clamped to ``[clamp_min,
-clamp_max]``. The update is vectorised over the 16 sonars and the cells of a fixed window
-around the robot; no Python loop runs over cells.
+clamp_max]``. The cells of each cone are found in a fixed window around it by a compiled
+(numba) loop, which makes the same cells and increments as numpy array operations over the
+windows did, in the same order, at half the cost; no Python loop runs over cells.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 from pydantic import Field, model_validator
 
@@ -133,36 +135,28 @@ class OccupancyGrid:
         if not use.any() or not np.all(np.isfinite(pose)):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
         z = np.where(echo, ranges, self.clear_range)[use]
-        hit = echo[use]
-        res, half_t = self.resolution, 0.5 * self.cfg.thickness_m
         # Sensor positions and beam directions in F0.
         c, s = math.cos(pose[2]), math.sin(pose[2])
         sxy = self.sonar_xy[use] @ np.array([[c, s], [-s, c]]) + pose[:2]
         yaw = self.sonar_yaw[use] + pose[2]
         u = np.column_stack([np.cos(yaw), np.sin(yaw)])
-        # Each cone lies in a box of side ~1.07 R around the point R/2 along its axis.
-        centre = sxy + 0.5 * (z + half_t)[:, None] * u
-        start = self.cell_of(centre) - self._box // 2  # (S, 2) row, col
-        rows = start[:, 0, None] + self._steps  # (S, B)
-        cols = start[:, 1, None] + self._steps
-        xs = self.origin[0] + (cols + 0.5) * res - sxy[:, 0, None]
-        ys = self.origin[1] + (rows + 0.5) * res - sxy[:, 1, None]
-        dx, dy = xs[:, None, :], ys[:, :, None]  # (S, 1, B), (S, B, 1)
-        rho = np.sqrt(dx * dx + dy * dy)  # (S, B, B)
-        cos_phi = (dx * u[:, 0, None, None] + dy * u[:, 1, None, None]) / np.maximum(rho, 1e-9)
-        zz = z[:, None, None]
-        inside = (cos_phi >= self._cos_half) & (rho < zz + half_t)
-        hits = hit[:, None, None]
-        occ = inside & (rho >= zz - half_t) & hits
-        free = inside & (rho < np.where(hits, zz - half_t, zz))  # no echo: clear up to z
-        sel = free | occ
-        sel &= (rows[:, :, None] >= 0) & (rows[:, :, None] < self.height)
-        sel &= (cols[:, None, :] >= 0) & (cols[:, None, :] < self.width)
-        flat = (rows[:, :, None] * self.width + cols[:, None, :])[sel]
+        flat, cos_phi, occ = _cone_cells(
+            sxy,
+            u,
+            z,
+            echo[use],
+            self.origin,
+            self.resolution,
+            self._box,
+            0.5 * self.cfg.thickness_m,
+            self._cos_half,
+            self.height,
+            self.width,
+        )
         # The hit's arc profile 1 - (phi / h)^2, never below the edge value.
-        phi = np.arccos(np.clip(cos_phi[sel], -1.0, 1.0))
-        w_hit = np.maximum(self.l_hit * (1.0 - (phi / self.half) ** 2), self.l_edge)
-        value = np.where(occ[sel], w_hit, self.l_free).astype(np.float32)
+        phi = np.arccos(np.clip(cos_phi[occ], -1.0, 1.0))
+        value = np.full(len(flat), self.l_free, dtype=np.float32)
+        value[occ] = np.maximum(self.l_hit * (1.0 - (phi / self.half) ** 2), self.l_edge)
         return flat, value
 
     def update(self, pose: np.ndarray, ranges: np.ndarray) -> None:
@@ -170,9 +164,7 @@ class OccupancyGrid:
         flat, value = self.inverse_model(pose, ranges)
         if len(flat) == 0:
             return
-        grid = self.logodds.reshape(-1)
-        np.add.at(grid, flat, value)
-        grid[flat] = np.clip(grid[flat], self.cfg.clamp_min, self.cfg.clamp_max)
+        _fuse(self.logodds.reshape(-1), flat, value, self.cfg.clamp_min, self.cfg.clamp_max)
 
     def integrate(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
         """Fuse a whole run: poses (N, 3) in F0 (rows with NaN are skipped) and ranges (N, S)."""
@@ -226,6 +218,56 @@ class OccupancyGrid:
         dev = shifts - mid
         cov = dev.T @ dev / len(dev) + self.resolution**2 / 12.0 * np.eye(2)
         return best, np.asarray(pose[:2], dtype=float) + mid, cov
+
+
+@numba.njit(cache=True, nogil=True)
+def _cone_cells(sxy, u, z, hit, origin, res, box, half_t, cos_half, height, width):
+    """The cells of each sonar's cone, in (sonar, row, column) order: flat indices, the
+    cosine of their bearing off the beam axis, and whether they are on the echo's arc (else
+    free). A cone of reading ``z`` lies in a box of ``box`` cells around the point z/2 along
+    its axis; a cell is in it when its centre is within the half-angle and closer than
+    z + half_t; it is occupied within half_t of an echo's z, free before it (up to z for no
+    echo)."""
+    n_max = sxy.shape[0] * box * box
+    flat = np.empty(n_max, dtype=np.int64)
+    cos_out = np.empty(n_max)
+    occ = np.empty(n_max, dtype=np.bool_)
+    m = 0
+    for i in range(sxy.shape[0]):
+        sx, sy, u0, u1, zi = sxy[i, 0], sxy[i, 1], u[i, 0], u[i, 1], z[i]
+        r0 = math.floor(((sy + 0.5 * (zi + half_t) * u1) - origin[1]) / res) - box // 2
+        c0 = math.floor(((sx + 0.5 * (zi + half_t) * u0) - origin[0]) / res) - box // 2
+        free_to = zi - half_t if hit[i] else zi
+        for a in range(box):
+            row = r0 + a
+            dy = origin[1] + (row + 0.5) * res - sy
+            for b in range(box):
+                col = c0 + b
+                dx = origin[0] + (col + 0.5) * res - sx
+                rho = math.sqrt(dx * dx + dy * dy)
+                cos_phi = (dx * u0 + dy * u1) / max(rho, 1e-9)
+                if not (cos_phi >= cos_half and rho < zi + half_t):
+                    continue
+                on_arc = hit[i] and rho >= zi - half_t
+                if not (on_arc or rho < free_to):
+                    continue
+                if row < 0 or row >= height or col < 0 or col >= width:
+                    continue
+                flat[m] = row * width + col
+                cos_out[m] = cos_phi
+                occ[m] = on_arc
+                m += 1
+    return flat[:m], cos_out[:m], occ[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _fuse(grid, flat, value, lo, hi):
+    """Add the increments in order (a cell may get one per sonar), then clamp each cell."""
+    for k in range(flat.shape[0]):
+        grid[flat[k]] += value[k]
+    for k in range(flat.shape[0]):
+        g = grid[flat[k]]
+        grid[flat[k]] = min(max(g, lo), hi)
 
 
 def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:

@@ -149,3 +149,63 @@ def test_map_support_finds_the_position_and_leaves_it_open_along_a_single_wall()
     assert math.sqrt(cov[1, 1]) > 0.1 > math.sqrt(cov[0, 0])
     # A turned heading puts the returns in free space.
     assert g.support(np.array([2.0, 2.0, 0.35]), corner, near, search_m=0.3)[0] < 0.5
+
+
+def _inverse_model_numpy(g: OccupancyGrid, pose, ranges):
+    """The inverse model written as numpy array operations over each cone's box: the
+    compiled kernel's reference."""
+    echo = np.isfinite(ranges)
+    use = echo | (g.cfg.clear_on_inf & ~np.isnan(ranges))
+    z, hit = np.where(echo, ranges, g.clear_range)[use], echo[use]
+    res, half_t = g.resolution, 0.5 * g.cfg.thickness_m
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    sxy = g.sonar_xy[use] @ np.array([[c, s], [-s, c]]) + pose[:2]
+    yaw = g.sonar_yaw[use] + pose[2]
+    u = np.column_stack([np.cos(yaw), np.sin(yaw)])
+    start = g.cell_of(sxy + 0.5 * (z + half_t)[:, None] * u) - g._box // 2
+    rows = start[:, 0, None] + np.arange(g._box)
+    cols = start[:, 1, None] + np.arange(g._box)
+    dx = (g.origin[0] + (cols + 0.5) * res - sxy[:, 0, None])[:, None, :]
+    dy = (g.origin[1] + (rows + 0.5) * res - sxy[:, 1, None])[:, :, None]
+    rho = np.sqrt(dx * dx + dy * dy)
+    cos_phi = (dx * u[:, 0, None, None] + dy * u[:, 1, None, None]) / np.maximum(rho, 1e-9)
+    zz, hits = z[:, None, None], hit[:, None, None]
+    inside = (cos_phi >= g._cos_half) & (rho < zz + half_t)
+    occ = inside & (rho >= zz - half_t) & hits
+    sel = (inside & (rho < np.where(hits, zz - half_t, zz))) | occ
+    sel &= (rows[:, :, None] >= 0) & (rows[:, :, None] < g.height)
+    sel &= (cols[:, None, :] >= 0) & (cols[:, None, :] < g.width)
+    flat = (rows[:, :, None] * g.width + cols[:, None, :])[sel]
+    phi = np.arccos(np.clip(cos_phi[sel], -1.0, 1.0))
+    w_hit = np.maximum(g.l_hit * (1.0 - (phi / g.half) ** 2), g.l_edge)
+    return flat, np.where(occ[sel], w_hit, g.l_free).astype(np.float32)
+
+
+def test_the_compiled_inverse_model_is_the_numpy_one_exactly(robot):
+    # The P3-DX ring at random poses, partly off the grid, with echoes, no-echo readings
+    # (cleared up to the range) and NaN; then the fused grids agree bit for bit.
+    cfg = GridConfig(margin_m=0.0, clear_on_inf=True, p_hit=0.9)
+    g = OccupancyGrid(
+        (0.0, 3.0, 0.0, 2.0), cfg, robot.sonar_xy, robot.sonar_yaw, math.radians(15.0), 1.0
+    )
+    want = np.zeros_like(g.logodds)
+    rng = np.random.default_rng(11)
+    touched = 0
+    still = np.array([1.5, 1.0, 0.3]), np.full(16, 0.6)  # read again and again: clamped
+    for i in range(80):
+        pose = np.array([rng.uniform(-0.5, 3.5), rng.uniform(-0.5, 2.5), rng.uniform(-4, 4)])
+        ranges = rng.uniform(0.05, 1.0, 16)
+        ranges[rng.random(16) < 0.3] = np.inf
+        ranges[rng.random(16) < 0.05] = np.nan
+        if i % 4 == 0:
+            pose, ranges = still
+        flat, value = g.inverse_model(pose, ranges)
+        ref_flat, ref_value = _inverse_model_numpy(g, pose, ranges)
+        assert np.array_equal(flat, ref_flat) and np.array_equal(value, ref_value)
+        g.update(pose, ranges)
+        w = want.reshape(-1)
+        np.add.at(w, ref_flat, ref_value)
+        w[ref_flat] = np.clip(w[ref_flat], cfg.clamp_min, cfg.clamp_max)
+        touched += len(flat)
+    assert np.array_equal(g.logodds, want)
+    assert touched > 10_000 and (want == cfg.clamp_max).any() and (want == cfg.clamp_min).any()
