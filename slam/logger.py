@@ -63,29 +63,53 @@ _COL_GRID_OCC = np.array([255.0, 245.0, 215.0])
 
 class _PathLog:
     """A growing path logged in chunks: each chunk is re-logged every ``every`` points and
-    frozen at ``_PATH_CHUNK_POINTS``, so the file grows linearly with the run."""
+    frozen at ``_PATH_CHUNK_POINTS``, so the file grows linearly with the run. A chunk's rows
+    are kept and sent in one ``send_columns`` when it is frozen (and at the end): the same rows
+    as one ``log`` each, without the cost of building an archetype per row."""
 
     def __init__(self, rec, rr, entity: str, colour, every: int):
         self._rec, self._rr, self._entity, self._colour = rec, rr, entity, colour
         self._every = every
         self._pts: list[np.ndarray] = []
         self._chunk = 0
+        self._rows: list[tuple[int, float, np.ndarray]] = []  # (step, time, strip) unsent
+        self._logged = 0  # points in the last row
+        self._chunk_styled = -1  # the last chunk whose style was logged
 
-    def add(self, xy) -> None:
+    def add(self, xy, k: int, t: float) -> None:
         self._pts.append(np.asarray(xy[:2], dtype=float))
         if len(self._pts) % self._every == 0 or len(self._pts) >= _PATH_CHUNK_POINTS:
-            self.flush()
-
-    def flush(self) -> None:
-        if len(self._pts) < 2:
-            return
-        self._rec.log(
-            f"{self._entity}/c{self._chunk:03d}",
-            self._rr.LineStrips2D([np.array(self._pts)], colors=self._colour, radii=0.01),
-        )
+            self._row(k, t)
         if len(self._pts) >= _PATH_CHUNK_POINTS:
+            self.flush()
             self._chunk += 1
             self._pts = self._pts[-1:]  # keep the path continuous across chunks
+            self._logged = 0
+
+    def _row(self, k: int, t: float) -> None:
+        if len(self._pts) >= 2:
+            self._rows.append((k, t, np.array(self._pts)))
+            self._logged = len(self._pts)
+
+    def flush(self, k: int | None = None, t: float | None = None) -> None:
+        """Send the chunk's rows; with a time, first add a row for points not yet in one."""
+        if k is not None and len(self._pts) != self._logged:
+            self._row(k, t)
+        if not self._rows:
+            return
+        rr, entity = self._rr, f"{self._entity}/c{self._chunk:03d}"
+        if self._chunk_styled != self._chunk:
+            self._rec.log(
+                entity, rr.LineStrips2D.from_fields(colors=self._colour, radii=0.01), static=True
+            )
+            self._chunk_styled = self._chunk
+        ks, ts, strips = zip(*self._rows, strict=True)
+        self._rec.send_columns(
+            entity,
+            indexes=_time_columns(rr, ks, ts),
+            columns=rr.LineStrips2D.columns(strips=strips),
+        )
+        self._rows = []
 
 
 class _StepColumns:
@@ -401,7 +425,7 @@ class RerunLogger:
         self._columns.add(
             self._step_k, self._step_t, pose_f0, hit, pts, wheel_cmd, float(goal_distance)
         )
-        self._path("world/F0/truth/path", _COL_TRUTH).add(pose_f0)
+        self._path("world/F0/truth/path", _COL_TRUTH).add(pose_f0, self._step_k, self._step_t)
 
     def _path(self, entity: str, colour) -> _PathLog:
         if entity not in self._paths:
@@ -410,8 +434,9 @@ class RerunLogger:
 
     def estimate(self, pose_f0, cov_f0, true_f0, odom_f0) -> None:
         """The EKF pose with its 2-sigma ellipse, the error against the truth, dead reckoning."""
-        self._path("world/F0/ekf/path", _COL_EKF).add(pose_f0)
-        self._path("world/F0/odometry/path", _COL_ODOM).add(odom_f0)
+        k, t = self._step_k, self._step_t
+        self._path("world/F0/ekf/path", _COL_EKF).add(pose_f0, k, t)
+        self._path("world/F0/odometry/path", _COL_ODOM).add(odom_f0, k, t)
         if self._k % 5 == 0:
             self._columns.estimate.append(
                 (np.asarray(pose_f0[:3], dtype=float), _ellipse(pose_f0[:2], cov_f0[:2, :2], 2.0))
@@ -507,7 +532,7 @@ class RerunLogger:
     def close(self) -> None:
         self._columns.flush()
         for path in self._paths.values():
-            path.flush()
+            path.flush(self._step_k, self._step_t)
         self._rec.flush()
         self._rec.disconnect()
 
