@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from navigation.behaviours import DoorPass
-from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
 
 
@@ -28,8 +27,7 @@ def test_a_crossing_gives_one_fix_at_the_true_position(advrob, robot, door, offs
     fixes = []
     for s in np.arange(0.0, 2.0, 0.0125):  # 0.25 m/s at 20 Hz
         pose = np.array([start[0], start[1] + (s if inwards else -s), heading])
-        xy, yaw = geo.transform_points(pose, robot.sonar_xy), pose[2] + robot.sonar_yaw
-        fix = behaviour.fix(sonar.exact(xy, yaw, base_xy=pose))
+        fix = behaviour.fix(sonar.exact(robot.sonar_xy, robot.sonar_yaw, body_pose=pose))
         if fix is not None:
             fixes.append((pose, *fix))
     assert len(fixes) == 1
