@@ -253,14 +253,20 @@ def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, f
     ay = np.where(small, 0.0, -v / sw * (np.cos(th) - 1.0))
     bx, by = ax - axle * np.cos(th), ay - axle * np.sin(th)
     table = np.full((len(v), n * n), np.inf, dtype=np.float32)
-    for k in range(th.shape[1]):
-        c, s = np.cos(th[:, k])[:, None], np.sin(th[:, k])[:, None]
-        dx, dy = pu[None, :] - bx[:, k, None], pw[None, :] - by[:, k, None]
-        u = np.abs(c * dx + s * dy) - hx
-        q = np.abs(-s * dx + c * dy) - hy
-        gap = np.where((u > 0) & (q > 0), np.hypot(u, q), np.maximum(u, q))
-        np.minimum(table, gap.astype(np.float32), out=table)
+    # A few arcs at a time: the float64 temporaries of all arcs at once would take ~100 MB.
+    for a in range(0, len(v), _TABLE_ARCS):
+        rows = slice(a, a + _TABLE_ARCS)
+        for k in range(th.shape[1]):
+            c, s = np.cos(th[rows, k])[:, None], np.sin(th[rows, k])[:, None]
+            dx, dy = pu[None, :] - bx[rows, k, None], pw[None, :] - by[rows, k, None]
+            u = np.abs(c * dx + s * dy) - hx
+            q = np.abs(-s * dx + c * dy) - hy
+            gap = np.where((u > 0) & (q > 0), np.hypot(u, q), np.maximum(u, q))
+            np.minimum(table[rows], gap.astype(np.float32), out=table[rows])
     return table.reshape(len(v), n, n), half
+
+
+_TABLE_ARCS = 8  # arcs per block of the clearance table
 
 
 def _arc_ends(pose: np.ndarray, ends: np.ndarray) -> np.ndarray:
