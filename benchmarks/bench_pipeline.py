@@ -88,11 +88,26 @@ def _scene_with_laps(folder: Path) -> Path:
     return path
 
 
+def _peak_rss_mb() -> float:
+    """This process's peak resident set size. On Linux the high-water mark of its own address
+    space (``VmHWM``): ``getrusage``'s ``ru_maxrss`` of a process started by fork or vfork and
+    exec keeps the parent's peak when that was higher, so a child of the benchmark would
+    report the benchmark's own peak (that happened: 307 and 416 MB for every mission length)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def child(scene: str, laps: int) -> None:
     """One mission of ``laps`` tours in this process; prints its figures as JSON."""
     cfg = RunConfig(scene=scene, mission=f"laps_{laps}", duration_s=400.0 * laps)
     r = pipeline.run(cfg)
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss_mb = _peak_rss_mb()
     goals = sum(s.status == "reached" for s in r.goals)
     print(
         json.dumps(
