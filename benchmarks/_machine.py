@@ -20,7 +20,7 @@ def machine_line() -> str:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (
         f"machine: {cpu}, {os.cpu_count()} logical CPUs, load {load:.2f}; "
-        f"Python {platform.python_version()}, numpy {version('numpy')}"
+        f"Python {platform.python_version()}, numpy {version('numpy')}, numba {version('numba')}"
     )
 
 

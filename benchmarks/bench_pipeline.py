@@ -6,10 +6,10 @@
   optimisation, the map rebuilt from its poses and the map-quality evaluation) beside it.
   Targets: >= 100x without the `.rrd`, >= 50x with it.
 * `.rrd` size per simulated minute with the default logging. Target: <= 2 MB/min.
-* Scaling: the tour driven 1, 2 and 4 times in a row (one bootstrap), each in a fresh process:
-  wall time per simulated second should stay within 10 % of the single tour's, and the peak
-  RSS flat; then a one-hour mission (20 tours) without `.rrd`, whose peak RSS must stay under
-  400 MB.
+* Scaling: the tour driven 1, 2 and 4 times in a row (one bootstrap), each in a fresh process,
+  in three interleaved rounds (the fastest of each kept): wall time per simulated second should
+  stay within 10 % of the single tour's, and the peak RSS flat; then a one-hour mission (20
+  tours) without `.rrd`, whose peak RSS must stay under 400 MB.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from slam.logger import RerunLogger
 TARGET_RTF, TARGET_RTF_RRD, TARGET_MB_PER_MIN, TARGET_RSS_MB = 100.0, 50.0, 2.0, 400.0
 LAPS = (1, 2, 4)
 HOUR_LAPS = 20  # 20 tours: about an hour simulated (the laps differ in length)
+SCALING_ROUNDS = 3
 
 
 def real_time(repeats: int = 3) -> None:
@@ -140,7 +141,11 @@ def _run_child(scene: Path, laps: int) -> dict:
 def scaling() -> None:
     with tempfile.TemporaryDirectory() as d:
         scene = _scene_with_laps(Path(d))
-        rows = [_run_child(scene, n) for n in (*LAPS, HOUR_LAPS)]
+        # The short missions in interleaved rounds, each lap count's fastest kept: this
+        # machine's speed moves by 10-30 % over minutes, which one run each would measure.
+        rounds = [[_run_child(scene, n) for n in LAPS] for _ in range(SCALING_ROUNDS)]
+        rows = [min(runs, key=lambda r: r["online_s"]) for runs in zip(*rounds, strict=True)]
+        rows.append(_run_child(scene, HOUR_LAPS))
     base = rows[0]["online_s"] / rows[0]["sim_s"]
     base_whole = rows[0]["whole_s"] / rows[0]["sim_s"]
     print(
