@@ -28,7 +28,6 @@ update (chi-square gate with 1 degree of freedom) keeps the heading between map 
 from __future__ import annotations
 
 import math
-from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,12 +159,11 @@ class LineEKF:
         """Gated, one-to-one pairing of observed lines with map lines."""
         cands = []
         P = self.kf.P
-        x0, x1, th = (float(v) for v in self.kf.x[:, 0])
+        x0, x1, th = self.kf.x[:, 0].tolist()
         ends: list[np.ndarray] | None = None  # observations' end points in F0, when needed
-        margin = self.extent_margin_m + 3.0 * math.sqrt(max(P[0, 0], P[1, 1]))
-        p00, p01, p02 = float(P[0, 0]), float(P[0, 1]), float(P[0, 2])
-        p11, p12, p22 = float(P[1, 1]), float(P[1, 2]), float(P[2, 2])
-        obs_cov = [(float(o.cov[0, 0]), float(o.cov[0, 1]), float(o.cov[1, 1])) for o in lines]
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P.tolist()
+        margin = self.extent_margin_m + 3.0 * math.sqrt(max(p00, p11))
+        obs_cov = [(c[0][0], c[0][1], c[1][1]) for c in (o.cov.tolist() for o in lines)]
         for j, m in enumerate(self.map):
             # predict_line, observation_cov and H P H^T written out for the 2 x 2 gate, with P
             # and the (alpha, r) covariances symmetric (the update itself goes through
@@ -206,7 +204,9 @@ class LineEKF:
         if self.reject_ambiguous:
             # An observation that two walls could explain is left out: with a wide gate the
             # nearer one is not reliably the right one.
-            per_obs = Counter(i for _, i, _ in cands)
+            per_obs: dict[int, int] = {}
+            for _, i, _ in cands:
+                per_obs[i] = per_obs.get(i, 0) + 1
             cands = [c for c in cands if per_obs[c[1]] == 1]
         for d2, i, j in cands:
             if i in used_obs or j in used_map:
