@@ -384,10 +384,12 @@ def figures(runs: list[dict], rows: list[dict], out: Path) -> list[str]:
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     t = run["t"]
     sd = np.sqrt(np.maximum(np.diagonal(run["ekf_cov"], axis1=1, axis2=2), 0.0))
+    plotted = False
     for name in ESTIMATES:
         poses = run[name]
         if not np.isfinite(poses).any():
             continue
+        plotted = True
         e = poses - run["truth"]
         e[:, 2] = np.degrees(geo.wrap_angle(e[:, 2]))
         for k, axis in enumerate(axes):
@@ -410,7 +412,16 @@ def figures(runs: list[dict], rows: list[dict], out: Path) -> list[str]:
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
     axes[-1].set_xlabel("simulated time [s]")
-    axes[0].legend(loc="upper left", fontsize=8, ncol=4)
+    if plotted:
+        axes[0].legend(loc="upper left", fontsize=8, ncol=4)
+    else:
+        axes[0].text(
+            0.5,
+            0.5,
+            "no estimate in F0 (F0 was not found)",
+            ha="center",
+            transform=axes[0].transAxes,
+        )
     axes[0].set_title(f"Errors against the true pose (F0), {run['folder'].name}")
     atomic_write_bytes(out / "errors.png", _png(fig))
     plt.close(fig)
@@ -440,14 +451,14 @@ def figures(runs: list[dict], rows: list[dict], out: Path) -> list[str]:
             plt.close(fig)
             names.append("map.png")
 
-    if len(runs) > 1:
+    data, labels = [], []
+    for name in ESTIMATES:
+        v = [_num(r["ate_rmse_m"]) for r in rows if r["estimate"] == name]
+        if v:
+            data.append(v)
+            labels.append(LABELS[name])
+    if len(runs) > 1 and data:  # no box without an estimate (runs that never found F0)
         fig, ax = plt.subplots(figsize=(6, 4))
-        data, labels = [], []
-        for name in ESTIMATES:
-            v = [_num(r["ate_rmse_m"]) for r in rows if r["estimate"] == name]
-            if v:
-                data.append(v)
-                labels.append(LABELS[name])
         ax.boxplot(data, tick_labels=labels)
         ax.set_ylabel("ATE RMSE [m]")
         ax.set_title(f"ATE over {len(runs)} runs")

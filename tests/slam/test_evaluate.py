@@ -212,3 +212,16 @@ def test_an_interrupted_sweep_evaluates_the_runs_that_finished(tmp_path):
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert sorted({r["run"] for r in rows}) == finished
     assert f"{len(finished)} of 40 runs finished" in (out / "report.md").read_text()
+
+
+def test_runs_that_never_found_f0_are_evaluated_without_a_traceback(tmp_path):
+    # 20 s is too short for the F0 bootstrap: no estimate in F0, so no ATE to plot. The
+    # sweep still ends normally with its tables, report and the figures that have data.
+    out = tmp_path / "short"
+    proc = _evaluate("--seeds", 2, "--duration", 20, "--out", out, "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
+    assert (out / "report.md").exists() and (out / "results.json").exists()
+    for png in ("trajectories.png", "errors.png"):
+        assert (out / png).read_bytes().startswith(b"\x89PNG"), png
+    assert not (out / "ate.png").exists()
