@@ -168,6 +168,9 @@ def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
         out[i] = np.inf if r < r_min else r
 
 
+_ORIGIN = np.zeros(3)  # the world frame as a body pose
+
+
 def cone_ranges(
     sensor_xy: np.ndarray,
     sensor_yaw: np.ndarray,
@@ -200,9 +203,6 @@ def _cone_ranges(pose, mounts, seg, half, cos_inc, r_min, r_max) -> np.ndarray:
     out = np.empty(mounts.shape[0])
     _cone_kernel(pose, mounts, seg.rows, half, cos_inc, r_min, r_max, out)
     return out
-
-
-_ORIGIN = np.zeros(3)
 
 
 class SonarModel:

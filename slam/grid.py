@@ -109,7 +109,6 @@ class OccupancyGrid:
         reach = max(range_max_m, self.clear_range) + 0.5 * cfg.thickness_m
         across = 2.0 * max(0.5, math.sqrt(1.25 - math.cos(self.half))) * reach
         self._box = math.ceil(across / res) + 2
-        self._steps = np.arange(self._box)
         self._cos_half = math.cos(self.half)
 
     @property
