@@ -107,6 +107,7 @@ class ScanBuffer:
         self._turned = 0.0
         self._last_pose: np.ndarray | None = None
         self._readings = 0
+        self._stacked: _Stacked | None = None  # the entries' arrays as of the last points()
 
     def __len__(self) -> int:
         return self._n_points
@@ -168,18 +169,17 @@ class ScanBuffer:
         odom_pose = np.asarray(odom_pose, dtype=float)
         inv = geo.inverse(odom_pose)
         R_now = geo.rot2(-odom_pose[2])
-        entries = self._entries
-        counts = np.array([len(e.pts_odom) for e in entries])
-        order = np.repeat(np.arange(len(entries)), counts)
+        st = self._stacked = _Stacked.update(self._stacked, self._entries)
+        order = np.repeat(np.arange(len(st.counts)), st.counts)
         # Per point: the capture pose and covariance of its reading.
-        cap_pose = np.array([e.pose for e in entries])[order]
-        cap_cov = np.array([e.cov for e in entries])[order]
-        sonar = np.concatenate([e.sonar for e in entries])
-        pts = geo.transform_points(inv, np.concatenate([e.pts_odom for e in entries]))
+        cap_pose = st.pose[order]
+        cap_cov = st.cov[order]
+        sonar = st.sonar
+        pts = geo.transform_points(inv, st.pts_odom)
         capture = geo.transform_poses(inv, cap_pose)  # capture base frames, current base frame
         c, s = np.cos(capture[:, 2]), np.sin(capture[:, 2])
         R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-        cov = R @ np.concatenate([e.cov_base for e in entries]) @ R.transpose(0, 2, 1)
+        cov = R @ st.cov_base @ R.transpose(0, 2, 1)
         # Drift since capture: its position part rotated into the current base frame, and
         # its heading part, which turns the old points about the robot's current position
         # (an error in the relative heading rotates them about it).
@@ -201,8 +201,68 @@ class ScanBuffer:
             sonar,
             sensor_xy,
             capture[:, 2] + self._yaw[sonar],
-            np.concatenate([e.ranges for e in entries]),
+            st.ranges,
             d_pos,
             var_th,
-            self._readings - 1 - np.array([e.reading for e in entries])[order],
+            self._readings - 1 - st.reading[order],
+        )
+
+
+@dataclass(frozen=True)
+class _Stacked:
+    """The buffer's entries stacked into arrays: per entry (E) its reading number, point
+    count, capture pose and covariance; per point (N) its odometry-frame position, sensor
+    covariance, sonar and range. Updated from the previous stack by dropping the entries that
+    left the front and appending the new ones, instead of restacking every entry."""
+
+    reading: np.ndarray
+    counts: np.ndarray
+    pose: np.ndarray
+    cov: np.ndarray
+    pts_odom: np.ndarray
+    cov_base: np.ndarray
+    sonar: np.ndarray
+    ranges: np.ndarray
+
+    @classmethod
+    def of(cls, entries) -> _Stacked:
+        return cls(
+            np.array([e.reading for e in entries], dtype=np.int64).reshape(-1),
+            np.array([len(e.pts_odom) for e in entries], dtype=np.int64).reshape(-1),
+            np.array([e.pose for e in entries]).reshape(-1, 3),
+            np.array([e.cov for e in entries]).reshape(-1, 3, 3),
+            np.concatenate([e.pts_odom for e in entries]).reshape(-1, 2),
+            np.concatenate([e.cov_base for e in entries]).reshape(-1, 2, 2),
+            np.concatenate([e.sonar for e in entries]),
+            np.concatenate([e.ranges for e in entries]),
+        )
+
+    @classmethod
+    def update(cls, old: _Stacked | None, entries: deque[_Entry]) -> _Stacked:
+        """The stack of ``entries`` (not empty), reusing ``old`` where it still holds: the
+        deque only loses entries at its front and gains them at its back."""
+        if old is None or len(old.reading) == 0:
+            return cls.of(entries)
+        drop = int(np.searchsorted(old.reading, entries[0].reading))  # gone from the front
+        last = int(old.reading[-1])
+        new = []
+        for e in reversed(entries):  # the entries added since (reading numbers only grow)
+            if e.reading <= last:
+                break
+            new.append(e)
+        new.reverse()
+        if len(old.reading) - drop + len(new) != len(entries) or (
+            drop < len(old.reading) and old.reading[drop] != entries[0].reading
+        ):
+            return cls.of(entries)
+        p0 = int(old.counts[:drop].sum())  # points of the dropped entries
+        parts = [(old.reading[drop:], old.counts[drop:], old.pose[drop:], old.cov[drop:])]
+        points = [(old.pts_odom[p0:], old.cov_base[p0:], old.sonar[p0:], old.ranges[p0:])]
+        if new:
+            tail = cls.of(new)
+            parts.append((tail.reading, tail.counts, tail.pose, tail.cov))
+            points.append((tail.pts_odom, tail.cov_base, tail.sonar, tail.ranges))
+        return cls(
+            *(np.concatenate(col) for col in zip(*parts, strict=True)),
+            *(np.concatenate(col) for col in zip(*points, strict=True)),
         )

@@ -74,3 +74,28 @@ def test_points_know_their_age_and_a_clear_can_keep_the_newest(robot):
     assert sorted(buf.points(pose, cov).age.tolist()) == [1, 3]
     buf.clear()
     assert len(buf) == 0 and len(buf.points(pose, cov).age) == 0
+
+
+def test_the_incremental_stack_is_the_stack_of_every_entry(robot):
+    # Readings come and go (travel, the point cap, clears that keep the newest readings):
+    # the buffer's points, built from the previous call's stack, equal those built afresh.
+    rng = np.random.default_rng(4)
+    buf = ScanBuffer(ScanConfig(length_m=1.0, max_points=300), robot.sonar_xy, robot.sonar_yaw)
+    pose, checked = np.zeros(3), 0
+    for k in range(400):
+        pose = pose + np.array([0.02 * math.cos(pose[2]), 0.02 * math.sin(pose[2]), 0.01])
+        ranges = rng.uniform(0.1, 1.0, 16)
+        ranges[rng.random(16) < 0.5] = np.inf
+        if k % 50 == 7:
+            ranges[:] = np.inf  # a reading without echoes adds no entry
+        buf.add(pose, np.eye(3) * 1e-4 * k, ranges)
+        if k % 97 == 96:
+            buf.clear(keep_readings=int(rng.integers(0, 20)))
+        if k % 3 and len(buf):
+            got = buf.points(pose, np.eye(3) * 1e-4 * (k + 1))
+            buf._stacked = None
+            want = buf.points(pose, np.eye(3) * 1e-4 * (k + 1))
+            for name in want.__dataclass_fields__:
+                assert np.array_equal(getattr(got, name), getattr(want, name)), (k, name)
+            checked += 1
+    assert checked > 200
