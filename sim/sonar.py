@@ -86,7 +86,7 @@ class SonarConfig(StrictModel):
 
 @dataclass(frozen=True)
 class SegmentBatch:
-    """Segments prepared for ``cone_ranges``, one row (9,) each: start A, vector D, a unit
+    """Segments prepared for the cone kernel, one row (9,) each: start A, vector D, a unit
     normal N (either side), then A . D, 1 / |D|^2 and N . A. Built once per broad-phase
     cell."""
 
@@ -109,6 +109,20 @@ class SegmentBatch:
 
     def __len__(self) -> int:
         return self.rows.shape[0]
+
+
+@numba.njit(inline="always")
+def _edge_clip(e0, e1, es, a0, a1, d0, d1, t_lo, t_hi):
+    """The part [t_lo, t_hi] of the segment A + t D on the inner side of a cone edge with
+    outward normal e (es = e . s for the sensor s): e . (A - s) + t e . D <= 0. An edge
+    parallel to the segment (e . D = 0) keeps all of it or none, by the side A is on."""
+    cd = e0 * d0 + e1 * d1
+    c0 = es - (e0 * a0 + e1 * a1)
+    if cd < 0.0:
+        return max(t_lo, c0 / cd), t_hi
+    if cd > 0.0:
+        return t_lo, min(t_hi, c0 / cd)
+    return (t_lo, t_hi) if c0 >= 0.0 else (1.0, 0.0)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -134,25 +148,8 @@ def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
         best = np.inf
         for k in range(seg.shape[0]):
             a0, a1, d0, d1 = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
-            t_lo, t_hi = 0.0, 1.0
-            # Left edge, then right edge; an edge parallel to the segment (e . D = 0) keeps
-            # all of it or none, by the side A is on.
-            cd = l0 * d0 + l1 * d1
-            c0 = ls - (l0 * a0 + l1 * a1)
-            if cd < 0.0:
-                t_lo = max(t_lo, c0 / cd)
-            elif cd > 0.0:
-                t_hi = min(t_hi, c0 / cd)
-            elif c0 < 0.0:
-                continue
-            cd = r0 * d0 + r1 * d1
-            c0 = rs - (r0 * a0 + r1 * a1)
-            if cd < 0.0:
-                t_lo = max(t_lo, c0 / cd)
-            elif cd > 0.0:
-                t_hi = min(t_hi, c0 / cd)
-            elif c0 < 0.0:
-                continue
+            t_lo, t_hi = _edge_clip(l0, l1, ls, a0, a1, d0, d1, 0.0, 1.0)
+            t_lo, t_hi = _edge_clip(r0, r1, rs, a0, a1, d0, d1, t_lo, t_hi)
             if t_lo > t_hi:
                 continue
             t = min(max(((sx * d0 + sy * d1) - seg[k, 6]) * seg[k, 7], t_lo), t_hi)
@@ -169,34 +166,6 @@ def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
 
 
 _ORIGIN = np.zeros(3)  # the world frame as a body pose
-
-
-def cone_ranges(
-    sensor_xy: np.ndarray,
-    sensor_yaw: np.ndarray,
-    seg: SegmentBatch,
-    half_angle: float,
-    cos_incidence: float,
-    range_max: float,
-    body_pose: np.ndarray | None = None,
-    range_min: float = 0.0,
-) -> np.ndarray:
-    """Noise-free cone readings.
-
-    Args:
-        sensor_xy: sensor positions (S, 2) [m], in the frame of ``body_pose`` (default: world).
-        sensor_yaw: beam directions (S,) [rad], same frame.
-        seg: the candidate surface segments, world frame (both faces are detected).
-        half_angle: cone half-angle [rad] (< pi/2); cos_incidence: cos of the incidence limit.
-        range_max: cone length [m]; range_min: closer readings are ``inf`` too.
-        body_pose: pose of the sensors' frame in the world (a robot's pose), or None.
-
-    Returns:
-        Distance of the closest qualifying surface point per sensor (S,) [m], ``inf`` if none.
-    """
-    pose = _ORIGIN if body_pose is None else np.asarray(body_pose, dtype=float)
-    mounts = np.column_stack([sensor_xy, sensor_yaw]).astype(float)
-    return _cone_ranges(pose, mounts, seg, half_angle, cos_incidence, range_min, range_max)
 
 
 def _cone_ranges(pose, mounts, seg, half, cos_inc, r_min, r_max) -> np.ndarray:
