@@ -235,6 +235,9 @@ class DynamicWindow:
         )
 
 
+_TABLE_ARCS = 8  # arcs per block of the clearance table
+
+
 @lru_cache(maxsize=8)
 def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, float]:
     """For each arc (v, w) held over the times tk from the base pose (0, 0, 0): the smallest
@@ -264,9 +267,6 @@ def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, f
             gap = np.where((u > 0) & (q > 0), np.hypot(u, q), np.maximum(u, q))
             np.minimum(table[rows], gap.astype(np.float32), out=table[rows])
     return table.reshape(len(v), n, n), half
-
-
-_TABLE_ARCS = 8  # arcs per block of the clearance table
 
 
 def _arc_ends(pose: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -74,7 +74,6 @@ class _PathLog:
         self._chunk = 0
         self._rows: list[tuple[int, float, np.ndarray]] = []  # (step, time, strip) unsent
         self._logged = 0  # points in the last row
-        self._chunk_styled = -1  # the last chunk whose style was logged
 
     def add(self, xy, k: int, t: float) -> None:
         self._pts.append(np.asarray(xy[:2], dtype=float))
@@ -97,12 +96,11 @@ class _PathLog:
             self._row(k, t)
         if not self._rows:
             return
+        # A chunk is sent once, when it is frozen or at the end: its style with it.
         rr, entity = self._rr, f"{self._entity}/c{self._chunk:03d}"
-        if self._chunk_styled != self._chunk:
-            self._rec.log(
-                entity, rr.LineStrips2D.from_fields(colors=self._colour, radii=0.01), static=True
-            )
-            self._chunk_styled = self._chunk
+        self._rec.log(
+            entity, rr.LineStrips2D.from_fields(colors=self._colour, radii=0.01), static=True
+        )
         ks, ts, strips = zip(*self._rows, strict=True)
         self._rec.send_columns(
             entity,
