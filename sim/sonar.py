@@ -165,6 +165,41 @@ def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
         out[i] = np.inf if r < r_min else r
 
 
+@numba.njit(cache=True, nogil=True)
+def _many_kernel(poses, mounts, seg, half, cos_inc, r_min, r_max, out):
+    """``_cone_kernel`` for each body pose of ``poses`` (P, 3); ``out`` (P, S)."""
+    for p in range(poses.shape[0]):
+        _cone_kernel(poses[p], mounts, seg, half, cos_inc, r_min, r_max, out[p])
+
+
+@numba.njit(cache=True, nogil=True)
+def _match_kernel(cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, out):
+    """For each candidate body pose (C, 3) of the last reading: the sum over the readings
+    ``ranges`` (K, S), taken at ``rel`` (K, 3) in the last one's frame, of the capped
+    squared error min(((predicted - read) / sigma)^2, cap), a reading with an echo where the
+    model has none or the reverse costing ``cap``; ``out`` (C,)."""
+    pr = np.empty(mounts.shape[0])
+    p = np.empty(3)
+    for c in range(cands.shape[0]):
+        cc, sc = math.cos(cands[c, 2]), math.sin(cands[c, 2])
+        total = 0.0
+        for k in range(rel.shape[0]):
+            p[0] = cands[c, 0] + cc * rel[k, 0] - sc * rel[k, 1]
+            p[1] = cands[c, 1] + sc * rel[k, 0] + cc * rel[k, 1]
+            p[2] = cands[c, 2] + rel[k, 2]
+            _cone_kernel(p, mounts, seg, half, cos_inc, r_min, r_max, pr)
+            for i in range(mounts.shape[0]):
+                a, b = pr[i], ranges[k, i]
+                if math.isinf(a) and math.isinf(b):
+                    continue
+                if math.isinf(a) or math.isinf(b):
+                    total += cap
+                else:
+                    e = (a - b) / sigma
+                    total += min(e * e, cap)
+        out[c] = total
+
+
 _ORIGIN = np.zeros(3)  # the world frame as a body pose
 
 
@@ -230,6 +265,57 @@ class SonarModel:
             cfg.range_min_m,
             cfg.range_max_m,
         )
+
+    def exact_many(self, mounts: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Noise-free readings (P, S) of the ring ``mounts`` on each body pose (P, 3), against
+        every segment (no broad phase: for small local models, or poses spread wide)."""
+        poses = np.ascontiguousarray(poses, dtype=float).reshape(-1, 3)
+        out = np.empty((len(poses), len(mounts)))
+        cfg = self.cfg
+        _many_kernel(
+            poses,
+            np.ascontiguousarray(mounts, dtype=float),
+            self._all.rows,
+            self._half,
+            self._cos_inc,
+            cfg.range_min_m,
+            cfg.range_max_m,
+            out,
+        )
+        return out
+
+    def match_costs(
+        self,
+        mounts: np.ndarray,
+        cands: np.ndarray,
+        rel: np.ndarray,
+        ranges: np.ndarray,
+        sigma_m: float,
+        cap: float,
+    ) -> np.ndarray:
+        """How badly (C,) each candidate pose (C, 3) of the last of a window of readings
+        explains them: ``ranges`` (K, S) of the sensors ``mounts`` (S, 3), taken at ``rel``
+        (K, 3) in the last one's frame, against this model's noise-free readings; each
+        reading adds min(((predicted - read) / sigma_m)^2, cap), or ``cap`` when only one of
+        the two has an echo (every segment, no broad phase)."""
+        cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
+        out = np.empty(len(cands))
+        cfg = self.cfg
+        _match_kernel(
+            cands,
+            np.ascontiguousarray(rel, dtype=float),
+            np.ascontiguousarray(ranges, dtype=float),
+            np.ascontiguousarray(mounts, dtype=float),
+            self._all.rows,
+            self._half,
+            self._cos_inc,
+            cfg.range_min_m,
+            cfg.range_max_m,
+            sigma_m,
+            cap,
+            out,
+        )
+        return out
 
     def add_noise(self, exact: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Apply range noise and dropouts to exact readings; out-of-range results become inf."""

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sim import geometry as geo
 from sim.compiled import SegmentGrid, Segments, compile_scene
 from sim.scene import parse_scene
 from sim.sonar import SONAR_PROFILES, SonarConfig, SonarModel
@@ -206,3 +207,42 @@ def test_mounted_sensors_read_as_the_same_sensors_in_the_world(advrob, robot):
             assert np.allclose(world[np.isfinite(world)], mounted[np.isfinite(mounted)], atol=1e-12)
         seen += int(np.isfinite(world).sum())
     assert seen > 40
+
+
+def test_many_poses_read_as_each_pose_alone(advrob, robot):
+    # exact_many (every segment, no broad phase) equals exact_mounted pose by pose.
+    model = SonarModel(SonarConfig(), advrob.sonar)
+    rng = np.random.default_rng(4)
+    x0, x1, y0, y1 = advrob.bounds
+    poses = np.column_stack(
+        [rng.uniform(x0, x1, 60), rng.uniform(y0, y1, 60), rng.uniform(-3.0, 3.0, 60)]
+    )
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    many = model.exact_many(mounts, poses)
+    one = np.array([model.exact_mounted(mounts, p) for p in poses])
+    assert many.shape == (60, robot.n_sonars)
+    assert np.array_equal(many, one)
+    assert np.isfinite(many).sum() > 40
+
+
+def test_match_costs_score_a_window_as_its_definition(advrob, robot):
+    # The compiled window score equals the capped squared errors written out with numpy,
+    # echoes where the model has none (and the reverse) costing the cap.
+    model = SonarModel(SonarConfig(), advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    rng = np.random.default_rng(5)
+    last = np.array([-4.0, -1.0, 1.2])
+    rel = np.column_stack([-np.arange(12)[::-1] * 0.02, np.zeros(12), np.zeros(12)])
+    ranges = model.add_noise(model.exact_many(mounts, geo.transform_poses(last, rel)), rng)
+    ranges[3, 2], ranges[5, 7] = 0.4, np.inf  # an echo the model lacks, one it has
+    cands = last + rng.normal(0.0, [0.1, 0.1, 0.1], (25, 3))
+    got = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
+    want = []
+    for c in cands:
+        pred = model.exact_many(mounts, geo.transform_poses(c, rel))
+        fp, fm = np.isfinite(pred), np.isfinite(ranges)
+        with np.errstate(invalid="ignore"):
+            err = np.minimum(((pred - ranges) / 0.02) ** 2, 4.0)
+        want.append(np.where(fp & fm, err, np.where(fp != fm, 4.0, 0.0)).sum())
+    assert np.allclose(got, want, rtol=1e-12)
+    assert got.min() > 0 and np.ptp(got) > 10
