@@ -7,10 +7,13 @@ Each behaviour gets the pose estimate, the 16 sonar ranges and the time, and ret
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from navigation.doorfix import DoorModel
+from sim import geometry as geo
 from sim.geometry import wrap_angle
 
 # Sonar indices of the P3-DX ring (0-based): side pairs at +/-90 deg, front, diagonals.
@@ -26,8 +29,8 @@ class Output:
     omega: float
     done: bool = False
     events: list[tuple[str, str]] = field(default_factory=list)  # (kind, text)
-    # A position measured from the sonars alone: (xy (2,), covariance (2, 2)) in the frame of
-    # the poses (see DoorPass.fix).
+    # A position (2,) or pose (3,) measured from the sonars alone, with its covariance, in the
+    # frame of the poses (DoorPass.fix between the posts, the approach fix before them).
     fix: tuple[np.ndarray, np.ndarray] | None = None
 
 
@@ -147,6 +150,12 @@ class DoorPass:
     line, correcting the lateral error from the pose and, between the posts, from the side
     sonars (which see both posts when centred).
 
+    A crossing that an estimate off by more than the clearance sends at a post or a door leaf
+    is blocked before the doorway: something close ahead of the front sonars, or no progress
+    along the centre line. The robot then backs off to the staging distance (phase
+    ``retreat``) and approaches again, with the estimate the failed attempt has usually
+    corrected (it saw the post or the leaf up close).
+
     ``opening``: the two ends of the clear span (same frame as the poses); ``depth``: wall
     thickness. The robot crosses from the side it is on to the other side.
     """
@@ -161,6 +170,12 @@ class DoorPass:
         speed: float = 0.25,
         sonar_xy: np.ndarray | None = None,
         cone_half_angle_rad: float = math.radians(15.0),
+        blocked_m: float = 0.2,
+        stall_periods: int = 60,
+        model: DoorModel | None = None,
+        fix_window: int = 30,
+        fix_at_m: float = 0.45,
+        realign_m: float = 0.08,
     ):
         p0, p1 = np.asarray(opening, dtype=float)
         self.center = 0.5 * (p0 + p1)
@@ -175,7 +190,27 @@ class DoorPass:
         self.exit_s = exit_m + 0.5 * depth
         self.speed = speed
         self.depth = depth
-        self.phase = "approach"  # approach -> cross -> done (approach is driven by the navigator)
+        self.staging_m = staging_m
+        # approach -> cross -> done, or cross -> retreat -> approach again (the approach is
+        # driven by the navigator).
+        self.phase = "approach"
+        self.blocked_m = blocked_m
+        self.retries = 0
+        self._progress: tuple[float, int] | None = None  # best along-distance, its period
+        self._periods = 0
+        self._retreat_left = 0
+        self._stall_periods = stall_periods
+        # The approach fix (``navigation.doorfix``): the readings of the current attempt,
+        # located once the robot is ``fix_at_m`` before the wall face.
+        self.door_pose = np.array([*self.center, self.heading])
+        self.model = model
+        self._window = fix_window
+        self._fix_at = fix_at_m
+        self.realign_m = realign_m
+        self._hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=fix_window)
+        self._located = False  # this attempt's approach fix is done
+        self._wait = 0  # periods before an ambiguous window is tried again
+        self._check_lateral = False
         # For the sonar fix: the front side sonars' offset ahead of the base point and to the
         # sides, and the cone's half-angle.
         self._front_x = None if sonar_xy is None else float(sonar_xy[LEFT_FRONT, 0])
@@ -191,11 +226,26 @@ class DoorPass:
         left = float(rel @ np.array([-self.normal[1], self.normal[0]]))
         return left, along
 
-    def cross(self, pose: np.ndarray, ranges: np.ndarray) -> Output:
+    def cross(self, pose: np.ndarray, ranges: np.ndarray, odom: np.ndarray | None = None) -> Output:
+        """One period of the crossing. ``odom``: dead reckoning (it gives the approach fix
+        the shape of its window, which an estimate's correction would break)."""
         lateral, along = self.lateral_error(pose)
         if along >= self.exit_s:
             self.phase = "done"
             return Output(0.0, 0.0, True, [("door_passed", "doorway crossed")])
+        blocked = self._blocked(along, ranges)
+        if blocked is None and self._check_lateral:
+            self._check_lateral = False
+            if abs(lateral) > self.realign_m:
+                blocked = f"{100 * abs(lateral):.0f} cm off the centre line"
+        if blocked:
+            self.phase, self.retries = "retreat", self.retries + 1
+            self._progress = None
+            self._retreat_left = self._stall_periods
+            self._hist.clear()
+            self._located = False
+            return Output(0.0, 0.0, events=[("door_blocked", blocked)])
+        approach_fix = self._locate(pose, ranges, along, odom)
         # Between the posts both side sonars see the frame: their difference is twice the
         # lateral offset, measured, not estimated.
         left = min(ranges[LEFT_FRONT], ranges[LEFT_REAR])
@@ -204,7 +254,67 @@ class DoorPass:
             lateral = 0.5 * (right - left)
         heading_err = wrap_angle(float(pose[2] - self.heading))
         omega = float(np.clip(-2.5 * lateral - 2.0 * heading_err, -0.8, 0.8))
+        if approach_fix is not None:
+            return Output(self.speed, omega, fix=approach_fix)
         return Output(self.speed, omega, fix=self.fix(ranges))
+
+    def _locate(
+        self, pose: np.ndarray, ranges: np.ndarray, along: float, odom: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The approach fix, once per attempt: when the robot is ``fix_at_m`` before the wall
+        face by the estimate, or the front sonars see something that close, the pose of the
+        base point from the last ``fix_window`` readings (at least a third of them): 1-sigma
+        5 cm along the door's normal, 2.5 cm across, 1.5 deg. An ambiguous window is tried
+        again a third of the window later, until the robot is in the doorway."""
+        if self.model is None or self._located or along > -0.5 * self.depth:
+            return None
+        self._hist.append(((pose if odom is None else odom).copy(), ranges.copy()))
+        self._wait -= 1
+        near = along >= -0.5 * self.depth - self._fix_at
+        near = near or float(np.min(ranges[list(FRONT)])) < self._fix_at
+        if not near or 3 * len(self._hist) < self._window or self._wait > 0:
+            return None
+        frames = np.array([h[0] for h in self._hist])
+        rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
+        guess = geo.compose(geo.inverse(self.door_pose), pose)
+        loc = self.model.locate(rel, np.array([h[1] for h in self._hist]), guess)
+        if loc is None:
+            self._wait = self._window // 3
+            return None
+        self._located = self._check_lateral = True
+        pose = geo.compose(self.door_pose, np.array([loc.u, loc.w, loc.psi]))
+        J = np.eye(3)
+        J[:2, :2] = np.column_stack([self.normal, [-self.normal[1], self.normal[0]]])
+        return pose, J @ np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2]) @ J.T
+
+    def _blocked(self, along: float, ranges: np.ndarray) -> str | None:
+        """Why the crossing cannot go on before the doorway (None if it can): an echo closer
+        than ``blocked_m`` ahead (centred, the front sonars see the posts no closer than half
+        the opening), or ``stall_periods`` without 2 cm of progress along the centre line."""
+        self._periods += 1
+        if along > -0.5 * self.depth:
+            return None  # between the posts: they are beside the robot, not ahead
+        near = float(np.min(ranges[list(FRONT)]))
+        if near < self.blocked_m:
+            return f"echo {near:.2f} m ahead before the doorway"
+        if self._progress is None or along > self._progress[0] + 0.02:
+            self._progress = (along, self._periods)
+        elif self._periods - self._progress[1] >= self._stall_periods:
+            return f"no progress through the doorway for {self._stall_periods} periods"
+        return None
+
+    def retreat(self, pose: np.ndarray, ranges: np.ndarray) -> Output:
+        """Back straight off, heading on the centre line, to the staging distance (or until
+        the rear is close to something, or ``stall_periods`` have passed); done: approach
+        again."""
+        _, along = self.lateral_error(pose)
+        self._retreat_left -= 1
+        rear = float(np.min(ranges[[9, 10, 11, 12, 13, 14]]))
+        if along <= -self.staging_m + 0.1 or rear < 0.3 or self._retreat_left <= 0:
+            self.phase = "approach"
+            return Output(0.0, 0.0, True)
+        heading_err = wrap_angle(float(pose[2] - self.heading))
+        return Output(-0.15, float(np.clip(-2.0 * heading_err, -0.8, 0.8)))
 
     def fix(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Where the robot is, from the sonars alone, once per crossing: the first time both

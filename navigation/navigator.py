@@ -24,11 +24,14 @@ from pydantic import Field
 
 from navigation.behaviours import ApproachWall, DoorPass, Output, ScanTurn, WallFollow
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
+from navigation.doorfix import DoorModel
 from navigation.dwa import DWAConfig, DynamicWindow
 from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
 from navigation.posture import PostureConfig, PostureController
+from sim import geometry as geo
 from sim.robot import RobotSpec
+from sim.sonar import SonarConfig
 from sim.strict import StrictModel
 
 
@@ -50,6 +53,12 @@ class NavigationConfig(StrictModel):
     memory_arc_half_angle_deg: float = Field(
         12.0, ge=0, le=15.0, description="bearing spread of the arc each echo stamps"
     )
+    memory_frame: Literal["odometry", "pose"] = Field(
+        "pose",
+        description="the echo memory's frame: 'odometry' (dead reckoning, which never jumps; "
+        "echoes follow the robot through a correction of the estimate) or 'pose' (the "
+        "navigator's pose)",
+    )
     goal_timeout_s: float = Field(120.0, gt=0)
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
     stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
@@ -57,6 +66,14 @@ class NavigationConfig(StrictModel):
     door_staging_m: float = Field(1.2, gt=0, description="staging pose distance from a doorway")
     door_speed_m_s: float = Field(0.25, gt=0)
     door_timeout_s: float = Field(90.0, gt=0)
+    door_approach_fix: bool = Field(
+        True,
+        description="locate the robot across a doorway from the sonars before it enters "
+        "(navigation.doorfix; needs the ring's model)",
+    )
+    door_retries: int = Field(
+        3, ge=0, description="times a blocked crossing backs off and tries again"
+    )
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
     confirm_steps: int = Field(
         1,
@@ -74,6 +91,7 @@ class Doorway:
     name: str
     opening: np.ndarray  # (2, 2)
     depth: float
+    leaves: tuple[np.ndarray, ...] = ()  # open door leaves, polygons (N, 2)
 
 
 @dataclass
@@ -106,7 +124,8 @@ class NavCommand:
     goal_distance: float
     mode: str
     events: list[Event] = field(default_factory=list)
-    position_fix: tuple[np.ndarray, np.ndarray] | None = None  # (xy, cov) from the sonars
+    # Measured by the sonars at a doorway: ((x, y) or (x, y, theta), covariance).
+    position_fix: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -154,9 +173,15 @@ class Navigator:
         extent: tuple[float, float, float, float],
         dt: float,
         cone_half_angle_rad: float = math.radians(15.0),
+        sonar: SonarConfig | None = None,
     ):
+        """``sonar``: the ring's model (range, cone, incidence), for the door passes'
+        approach fixes (none without it)."""
         self.robot = robot
-        self.cone_half_angle = cone_half_angle_rad
+        self.sonar = sonar
+        self.cone_half_angle = (
+            cone_half_angle_rad if sonar is None else math.radians(sonar.cone_half_angle_deg)
+        )
         self.cfg = cfg
         self.dt = dt
         self.tasks = tasks
@@ -182,6 +207,9 @@ class Navigator:
         self._behaviour = None
         self._escape: _Escape | None = None
         self._held: tuple[float, float] | None = None
+        self._mem_pose: np.ndarray | None = None
+        self._mem_to_pose: np.ndarray | None = None
+        self._odom: np.ndarray | None = None
         self._best_progress = math.inf
         self._progress_t = 0.0
 
@@ -233,6 +261,7 @@ class Navigator:
                 sonar_xy=self.robot.sonar_xy,
                 cone_half_angle_rad=self.cone_half_angle,
             )
+            self._behaviour.model = self._door_model(task.door, self._behaviour.door_pose)
             self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)
         elif task.kind in ("scan", "turn"):
             self._behaviour = ScanTurn(task.scan_rad)
@@ -275,9 +304,23 @@ class Navigator:
         )
 
     # ---------------------------------------------------------------------------------------
-    def update(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> NavCommand:
+    def update(
+        self, pose: np.ndarray, ranges: np.ndarray, t: float, odom_pose: np.ndarray | None = None
+    ) -> NavCommand:
+        """One control period. ``odom_pose``: dead reckoning in the frame of ``pose`` (it
+        drifts but never jumps). With it, the door passes' approach fixes take the shape of
+        their windows from it, and with ``memory_frame: odometry`` the echo memory is kept in
+        its frame and brought into the pose's frame when used, so that a correction of the
+        estimate moves every remembered echo with the robot instead of leaving them where the
+        old estimate put them."""
         self._k += 1
-        self.memory.add(pose, ranges, t)
+        self._odom = odom_pose
+        if odom_pose is None or self.cfg.memory_frame == "pose":
+            self._mem_pose, self._mem_to_pose = pose, None
+        else:
+            self._mem_pose = odom_pose
+            self._mem_to_pose = geo.compose(pose, geo.inverse(odom_pose))
+        self.memory.add(self._mem_pose, ranges, t)
         events: list[Event] = []
         if self.index < 0:
             self._start(t, pose, ranges, events)
@@ -311,11 +354,37 @@ class Navigator:
         if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):
             return self._goto(pose, ranges, t, events)
         if task.kind == "door":
-            o = self._behaviour.cross(pose, ranges)
+            door = self._behaviour
+            if door.phase == "retreat":
+                o = door.retreat(pose, ranges)
+                if not o.done:
+                    return self._command(o.v, o.omega, math.nan, "door")
+                self.posture.set_goal(door.staging, 0.04, 3.0)
+                self._best_progress, self._progress_t = math.inf, t
+                return self._goto(pose, ranges, t, events)
+            o = door.cross(pose, ranges, self._odom)
             if o.done:
                 out.status, out.t_end = "reached", t
                 events.append(Event(t, "door_passed", f"doorway '{task.name}' crossed"))
                 return None
+            for _kind, text in o.events:  # blocked before the doorway
+                if door.retries > self.cfg.door_retries:
+                    self._finish(
+                        t,
+                        "failed",
+                        f"doorway '{task.name}' given up: {text} ({door.retries} attempts)",
+                        events,
+                        "WARN",
+                    )
+                    return None
+                events.append(
+                    Event(
+                        t,
+                        "door_blocked",
+                        f"doorway '{task.name}': {text}; backing off to try again",
+                        "WARN",
+                    )
+                )
             cmd = self._command(o.v, o.omega, math.nan, "door")
             cmd.position_fix = o.fix
             return cmd
@@ -350,7 +419,9 @@ class Navigator:
         if avoider == "dwa":
             goal_xy = self.posture.goal[:2]
             if self._k % self.cfg.dwa_every_steps == 0 or self._held is None:
-                pts = self.memory.points_near(pose[:2], self.dwa.reach_m, t)
+                pts = self._to_pose(
+                    self.memory.points_near(self._mem_pose[:2], self.dwa.reach_m, t)
+                )
                 self.dwa.maybe_replan(lambda: self.memory_points(t), goal_xy, pose, t)
                 path = (
                     self.posture.predict(pose, self.cfg.dwa.horizon_s)
@@ -374,6 +445,17 @@ class Navigator:
             return None
         return cmd
 
+    def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:
+        """The approach fix's model of ``door`` seen from the side ``door_pose`` (the door
+        frame: origin at the opening's centre, x through it) faces."""
+        if self.sonar is None or not self.cfg.door_approach_fix:
+            return None
+        mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
+        width = float(np.linalg.norm(door.opening[1] - door.opening[0]))
+        to_door = geo.inverse(door_pose)
+        leaves = tuple(geo.transform_points(to_door, poly) for poly in door.leaves)
+        return DoorModel(width, door.depth, self.sonar, mounts, leaves=leaves)
+
     def set_known_walls(self, walls: np.ndarray) -> None:
         """Wall segments (K, 2, 2) in the navigator's frame that the localiser can see when in
         range; the DWA's plans keep them in view (coastal navigation)."""
@@ -381,9 +463,15 @@ class Navigator:
             self.dwa.set_known_walls(walls)
 
     def memory_points(self, t: float) -> np.ndarray:
+        """The remembered obstacle cells' centres (N, 2) in the frame of the current pose."""
         occ = self.memory.occupied(t)
         rows, cols = np.nonzero(occ)
-        return self.memory.origin + (np.column_stack([cols, rows]) + 0.5) * self.memory.cell
+        return self._to_pose(
+            self.memory.origin + (np.column_stack([cols, rows]) + 0.5) * self.memory.cell
+        )
+
+    def _to_pose(self, pts: np.ndarray) -> np.ndarray:
+        return pts if self._mem_to_pose is None else geo.transform_points(self._mem_to_pose, pts)
 
     def _check_stuck(self, progress: float, ranges, t: float, events) -> bool:
         """Watch the progress measure; start an escape when it stalls. True = step given up."""

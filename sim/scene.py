@@ -320,6 +320,18 @@ class Scene(StrictModel):
                 return d
         raise KeyError(f"scene '{self.name}' has no doorway '{name}'")
 
+    def leaves_of(self, doorway: Doorway, hinge_m: float = 0.15) -> list[np.ndarray]:
+        """The polygons (world frame) of the door leaves hinged at ``doorway``: those with a
+        corner within ``hinge_m`` of an end of its opening."""
+        ends = np.asarray(doorway.opening, dtype=float)
+        out = []
+        for leaf in self.door_leaves:
+            for poly in leaf.polygons(self.circle_sides):
+                d = np.hypot(*(poly[:, None, :] - ends[None, :, :]).transpose(2, 0, 1))
+                if d.min() <= hinge_m:
+                    out.append(poly)
+        return out
+
     def goal(self, name: str) -> Goal:
         for g in self.goals_f0:
             if g.name == name:

@@ -264,26 +264,41 @@ class LineEKF:
             done.append((i, v * v / S, axis))
         return done
 
-    def update_position(self, xy: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
-        """Fuse a measured position (x, y) of the reference point with covariance ``cov``
-        (2 x 2); returns its NIS, or None if it failed the 2-dof gate ``gate``."""
-        H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-        v = np.asarray(xy, dtype=float) - self.pose[:2]
+    def update_position(self, z: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
+        """Fuse a measured position (x, y) of the reference point, or a whole pose
+        (x, y, theta), with covariance ``cov`` (2 x 2 or 3 x 3); returns its NIS, or None if
+        it failed the gate ``gate`` (chi-square with as many degrees of freedom)."""
+        z = np.asarray(z, dtype=float)
+        m = len(z)
+        H = np.eye(3)[:m]
+        v = z - self.pose[:m]
+        if m == 3:
+            v[2] = wrap_angle(float(v[2]))
         S = H @ self.kf.P @ H.T + cov
         d2 = float(v @ np.linalg.solve(S, v))
         if d2 > gate:
             return None
-        self.kf.update(
-            np.asarray(xy, dtype=float).reshape(2, 1), lambda x: H, lambda x: H @ x, R=cov
-        )
+
+        def residual(a, b):
+            r = a - b
+            if m == 3:
+                r[2, 0] = wrap_angle(float(r[2, 0]))
+            return r
+
+        self.kf.update(z.reshape(m, 1), lambda x: H, lambda x: H @ x, R=cov, residual=residual)
         self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
         return d2
 
-    def relocalise_position(self, xy: np.ndarray, cov: np.ndarray) -> None:
-        """Take the position from a trusted measurement (x, y) with covariance ``cov``: the
-        estimate jumps there, the position covariance becomes the measurement's and its
-        correlation with the heading is dropped; the heading and its variance are kept."""
-        self.kf.x[:2, 0] = np.asarray(xy, dtype=float)
+    def relocalise_position(self, z: np.ndarray, cov: np.ndarray) -> None:
+        """Take the position (x, y), or the pose (x, y, theta), from a trusted measurement
+        with covariance ``cov``: the estimate jumps there and takes its covariance; given a
+        position only, the heading and its variance are kept, their correlation dropped."""
+        z = np.asarray(z, dtype=float)
+        if len(z) == 3:
+            self.kf.x[:, 0] = [z[0], z[1], wrap_angle(float(z[2]))]
+            self.kf.P = np.array(cov, dtype=float)
+            return
+        self.kf.x[:2, 0] = z
         P = np.zeros((3, 3))
         P[:2, :2] = cov
         P[2, 2] = self.kf.P[2, 2]

@@ -115,6 +115,9 @@ class LocalizerConfig(StrictModel):
         "mission's doorways are known in F0)",
     )
     door_fix_gate: float = Field(13.82, gt=0, description="chi-square gate, 2 dof (99.9 %)")
+    pose_fix_gate: float = Field(
+        16.27, gt=0, description="chi-square gate of a door approach's pose fix, 3 dof (99.9 %)"
+    )
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -418,27 +421,35 @@ class Localizer:
             )
         )
 
-    def position_fix(self, xy: np.ndarray, cov: np.ndarray) -> tuple[str, str]:
-        """Fuse a measured position of the base point in F0 (a door passage); returns what
-        happened (``fused`` or ``relocalised``) and a line for the event log. The measurement
-        is unambiguous (the robot is in that doorway), so one that fails the gate means the
-        filter has drifted beyond its covariance: it then re-localises, the position taken
-        from the fix and the heading kept but with its variance widened to
-        ``relocalise_sigma_deg``, so that the next walls can correct it."""
-        nis = self.ekf.update_position(xy, cov, self.cfg.door_fix_gate)
-        where = f"({xy[0]:.3f}, {xy[1]:.3f})"
+    def position_fix(self, z: np.ndarray, cov: np.ndarray) -> tuple[str, str]:
+        """Fuse a measured position of the base point in F0 (a door passage), or a measured
+        pose (a door approach); returns what happened (``fused`` or ``relocalised``) and a
+        line for the event log. The measurement is unambiguous (the robot is at that
+        doorway), so one that fails the gate means the filter has drifted beyond its
+        covariance: it then re-localises, taking the pose, or the position with the heading
+        kept but its variance widened to ``relocalise_sigma_deg`` so that the next walls can
+        correct it."""
+        z = np.asarray(z, dtype=float)
+        pose = len(z) == 3
+        gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
+        nis = self.ekf.update_position(z, cov, gate)
+        where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
+        what = "door approach fix" if pose else "door fix"
         if nis is not None:
-            return "fused", f"door fix at {where} fused (NIS {nis:.1f})"
-        off = float(np.hypot(*(np.asarray(xy) - self.ekf.pose[:2])))
-        self.ekf.relocalise_position(xy, cov)
+            return "fused", f"{what} at {where} fused (NIS {nis:.1f})"
+        off = float(np.hypot(*(z[:2] - self.ekf.pose[:2])))
+        self.ekf.relocalise_position(z, cov)
         self.lost, self._misses = False, 0
+        if pose:
+            return "relocalised", f"{what} at {where} failed the gate ({100 * off:.0f} cm off): "
+            "re-localised"
         # A position that far off may come with a heading error too: let the walls fix it.
         self.ekf.kf.P[2, 2] = max(
             self.ekf.kf.P[2, 2], math.radians(self.cfg.relocalise_sigma_deg) ** 2
         )
         return (
             "relocalised",
-            f"door fix at {where} failed the gate ({100 * off:.0f} cm off): re-localised, "
+            f"{what} at {where} failed the gate ({100 * off:.0f} cm off): re-localised, "
             "heading variance widened",
         )
 

@@ -265,11 +265,12 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
         elif isinstance(step, DoorStep):
             d = scene.scene.doorway(step.door)
             opening = geo.transform_points(to_f0, np.asarray(d.opening, dtype=float))
+            leaves = tuple(geo.transform_points(to_f0, p) for p in scene.scene.leaves_of(d))
             tasks.append(
                 Task(
                     "door",
                     d.name,
-                    door=Doorway(d.name, opening, d.depth),
+                    door=Doorway(d.name, opening, d.depth, leaves),
                     timeout_s=step.timeout_s or nav.door_timeout_s,
                 )
             )
@@ -333,7 +334,14 @@ def run(
     localizer = Localizer(cfg.robot, cfg.localisation, start_f0, known_map)
     cone = math.radians(cfg.sim.sonar.cone_half_angle_deg)
     navigator = Navigator(
-        prepared.tasks, cfg.robot, cfg.controller, cfg.navigation, scene.f0_extent(), sim.dt, cone
+        prepared.tasks,
+        cfg.robot,
+        cfg.controller,
+        cfg.navigation,
+        scene.f0_extent(),
+        sim.dt,
+        cone,
+        cfg.sim.sonar,
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
@@ -403,7 +411,7 @@ def run(
                     navigator.set_known_walls(walls)
             odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
-            command = navigator.update(pose, sonar, frame.t)
+            command = navigator.update(pose, sonar, frame.t, odom_f0_now)
             done = navigator.done
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:

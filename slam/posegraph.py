@@ -357,9 +357,14 @@ class PoseGraph:
             self._add(self._heading_factor(i, pose, obs, axis), base=False)
         self.n_line += len(fused) + len(added)
         self.n_heading += len(headings)
-        if fix is not None:  # a translation prior (F0 axes; gtsam's error is in the world)
-            xy, cov = fix
+        if fix is not None and len(fix[0]) == 2:  # a translation prior (F0 axes: gtsam's
+            xy, cov = fix  # error is in the world frame)
             self._add(gtsam.PoseTranslationPrior2D(X(i), gtsam.Point2(*xy), self._noise(cov, True)))
+        elif fix is not None:  # a pose prior: its error is in the measured pose's frame
+            z, cov = fix
+            J = _body(float(z[2]))
+            noise = self._noise(J @ cov @ J.T, True)
+            self._add(gtsam.PriorFactorPose2(X(i), gtsam.Pose2(*z), noise))
         axis_of = {id(obs): axis for obs, axis in headings}
         self.lines.extend(
             (i, obs, axis_of.get(id(obs))) for obs in candidates if id(obs) not in made

@@ -257,3 +257,20 @@ def test_the_gate_written_out_equals_the_matrix_form(x, y, th, a, r, map_cov, se
 class _Robot:
     track_m = 0.331
     axle_offset_m = 0.0
+
+
+def test_a_pose_fix_corrects_the_heading_across_the_wrap_and_relocalises_it_all(robot):
+    truth = np.array([10.5, 0.3, math.pi - 0.02])  # heading near +-180 deg
+    P = np.diag([0.15**2, 0.15**2, math.radians(5) ** 2])
+    ekf = LineEKF(truth + np.array([0.1, -0.1, 0.06]), P, robot, OdometryConfig())
+    R = np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2])
+    nis = ekf.update_position(truth, R, gate=16.27)
+    assert nis is not None and nis < 16.27
+    assert abs(ekf.pose[0] - truth[0]) < 0.05 and abs(ekf.pose[1] - truth[1]) < 0.03
+    assert abs(math.remainder(ekf.pose[2] - truth[2], 2 * math.pi)) < math.radians(1.5)
+    assert ekf.cov[2, 2] < math.radians(1.5) ** 2
+    far = truth + np.array([0.0, 0.0, math.radians(30)])
+    assert ekf.update_position(far, R, gate=16.27) is None
+    ekf.relocalise_position(far, R)
+    np.testing.assert_allclose(ekf.pose, [far[0], far[1], math.remainder(far[2], 2 * math.pi)])
+    np.testing.assert_allclose(ekf.cov, R)

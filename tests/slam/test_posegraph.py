@@ -287,3 +287,20 @@ def test_isam2_windows_change_the_online_estimate_only(robot, factors):
     assert err(windows.online) < min(3.0 * err(whole.online), 0.02)
     # The batch has every factor either way (measured: 0.15 mm apart).
     np.testing.assert_allclose(windows.optimised, whole.optimised, atol=5e-4)
+
+
+def test_a_pose_fix_is_a_prior_with_its_covariance_in_the_world_frame(robot):
+    """A door approach's pose fix (covariance given in F0 axes, long along the door's normal
+    at 60 deg) on a keyframe that nothing else constrains: the smoothed pose and its marginal
+    are the fix's."""
+    graph = PoseGraph(GraphConfig(), robot, OdometryConfig())
+    start = np.array([1.0, 2.0, math.radians(60.0)])
+    graph.start(0, start, np.diag([1.0, 1.0, 0.1]))
+    z = np.array([1.1, 2.05, math.radians(62.0)])
+    c, s = math.cos(start[2]), math.sin(start[2])
+    J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    cov = J @ np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2]) @ J.T
+    assert graph.step(1, 0.0, 0.0, start, [], [], [], [], fix=(z, cov))
+    res = graph.finish()
+    np.testing.assert_allclose(res.optimised[-1], z, atol=2e-3)
+    np.testing.assert_allclose(res.cov[-1], cov, rtol=0.05, atol=1e-6)

@@ -1,0 +1,148 @@
+"""Where the robot is across a doorway, from the sonar ring alone, before it enters.
+
+The door pass's own fix (``DoorPass.fix``) needs the robot between the posts, too late to
+steer by. On the approach the front sonars see the wall face on both sides of the opening and
+the posts' corners, the side sonars an open leaf; which of them echo, and at what range,
+depends on where the robot is. The model is the doorway as the scene describes it (opening,
+wall depth, and the leaves of an open door at their angle: a leaf swung into the room is the
+strongest echo on the approach) in the door frame (u along the normal through the door, w to
+its left), read by the simulator's own cone model (``sim.sonar``). The fix is the pose that
+best explains the last readings, taken along a stretch whose shape dead reckoning knows well.
+
+Each reading is scored against the model's by a capped squared error (sigma ``sigma_m``, cap
+``cap``: a reading the model does not explain, such as a chair, costs the same whatever the
+pose); a fix whose best offset is matched by one ``ambiguous_m`` or more away (within
+``ambiguity`` of its cost) is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim import geometry as geo
+from sim.compiled import Segments
+from sim.sonar import SonarConfig, SonarModel
+
+
+@dataclass(frozen=True)
+class DoorLocation:
+    """The last reading's pose in the door frame: ``u`` [m] along the normal through the
+    door (negative before it), ``w`` [m] left of the centre line, heading ``psi`` [rad] from
+    the normal; the window's cost and the best coarse cost ``ambiguous_m`` or more away in w
+    (on every third reading)."""
+
+    u: float
+    w: float
+    psi: float
+    cost: float
+    rival_cost: float
+
+
+class DoorModel:
+    """The approach side of a doorway for the sonar ring: the wall face on both sides of the
+    opening (``wall_m`` of it), the posts' inner faces and any open leaf, in the door
+    frame."""
+
+    def __init__(
+        self,
+        width: float,
+        depth: float,
+        sonar: SonarConfig,
+        mounts: np.ndarray,
+        wall_m: float = 2.0,
+        leaves: tuple[np.ndarray, ...] = (),
+        sigma_m: float = 0.02,
+    ):
+        """``leaves``: the door's open leaves, polygons (N, 2) in the door frame;
+        ``sigma_m``: the spread of a reading about the model's (noise and modelling)."""
+        self.sigma_m = sigma_m
+        h, w = 0.5 * depth, 0.5 * width
+        a = np.array([[-h, w], [-h, -w], [-h, w], [-h, -w]])
+        b = np.array([[-h, w + wall_m], [-h, -w - wall_m], [h, w], [h, -w]])
+        for poly in leaves:
+            poly = np.asarray(poly, dtype=float)
+            a, b = np.vstack([a, poly]), np.vstack([b, np.roll(poly, -1, axis=0)])
+        d = b - a
+        n = np.column_stack([d[:, 1], -d[:, 0]]) / np.linalg.norm(d, axis=1)[:, None]
+        self._model = SonarModel(
+            sonar.model_copy(update={"sigma_range_m": 0.0, "dropout_prob": 0.0}),
+            Segments(a, b, n, np.zeros(len(a), dtype=int)),
+        )
+        mounts = np.asarray(mounts, dtype=float)
+        # Only the sonars that face the door from its approach side (|yaw| <= 90 deg) can see
+        # the model; the others would read inf at every candidate.
+        self.sonars = np.nonzero(np.cos(mounts[:, 2]) > -1e-9)[0]
+        self._mounts = np.ascontiguousarray(mounts[self.sonars])
+
+    def predict(self, poses: np.ndarray) -> np.ndarray:
+        """Noise-free readings (P, len(sonars)) of the forward-facing ``sonars`` at base
+        poses (P, 3) in the door frame."""
+        return self._model.exact_many(self._mounts, poses)
+
+    def costs(
+        self,
+        cands: np.ndarray,
+        rel: np.ndarray,
+        ranges: np.ndarray,
+        cap: float = 4.0,
+    ) -> np.ndarray:
+        """Cost (C,) of each candidate last pose (C, 3) in the door frame: the readings
+        ``ranges`` (K, S) of the ring, taken at ``rel`` (K, 3) in the last one's frame,
+        against the model's from there."""
+        ranges = ranges[:, self.sonars]
+        return self._model.match_costs(self._mounts, cands, rel, ranges, self.sigma_m, cap)
+
+    def explained(self, pose: np.ndarray, rel: np.ndarray, ranges: np.ndarray) -> tuple[int, int]:
+        """(echoes the model puts within 3 sigma of the reading, echoes read) by the
+        forward-facing sonars, the last reading at ``pose``."""
+        pred = self.predict(geo.transform_poses(pose, rel))
+        meas = ranges[:, self.sonars]
+        read = np.isfinite(meas)
+        with np.errstate(invalid="ignore"):
+            ok = read & (np.abs(pred - meas) <= 3.0 * self.sigma_m)
+        return int(ok.sum()), int(read.sum())
+
+    def locate(
+        self,
+        rel: np.ndarray,
+        ranges: np.ndarray,
+        guess: np.ndarray,
+        half: tuple[float, float, float] = (1.0, 0.45, math.radians(10.0)),
+        step: tuple[float, float, float] = (0.05, 0.03, math.radians(2.0)),
+        ambiguous_m: float = 0.08,
+        ambiguity: float = 0.05,
+        min_explained: float = 0.7,
+        min_echoes: int = 20,
+    ) -> DoorLocation | None:
+        """The last reading's pose (u, w, psi) in the door frame, searched within ``half``
+        of ``guess`` on a grid of ``step``, then on a grid of a third of that around the best.
+        ``rel`` (K, 3): each reading's pose in the frame of the last one's; ``ranges``
+        (K, S). None when the best coarse pose is on the edge of the search, when ambiguous,
+        when fewer than ``min_echoes`` echoes were read, or when
+        the model explains fewer than ``min_explained`` of them at the best pose (the doorway
+        is not where the guess says, or something stands in it)."""
+        guess, half, step = (np.asarray(x, dtype=float) for x in (guess, half, step))
+        axes = [g + np.arange(-h, h + 1e-9, d) for g, h, d in zip(guess, half, step, strict=True)]
+        cands = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        # The coarse grid on every third reading (the last one among them), the fine one on
+        # all.
+        coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1])
+        best = cands[int(np.argmin(coarse))]
+        if np.any(np.abs(best - guess) > half - 0.5 * step):
+            return None  # on the edge of the search: the minimum may lie beyond it
+        far = np.abs(cands[:, 1] - best[1]) >= ambiguous_m
+        near_best = coarse[~far].min()
+        if far.any() and coarse[far].min() <= near_best * (1.0 + ambiguity):
+            return None
+        fine_axes = [b + np.arange(-d, d + 1e-9, d / 3) for b, d in zip(best, step, strict=True)]
+        fine = np.stack(np.meshgrid(*fine_axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        cost = self.costs(fine, rel, ranges)
+        k = int(np.argmin(cost))
+        ok, read = self.explained(fine[k], rel, ranges)
+        if read < min_echoes or ok < min_explained * read:
+            return None
+        rival = float(coarse[far].min()) if far.any() else math.inf
+        return DoorLocation(*fine[k], float(cost[k]), rival)

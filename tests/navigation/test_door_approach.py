@@ -1,0 +1,143 @@
+"""The door pass locates the robot across a doorway before it enters (``navigation.doorfix``)
+and backs off to try again when a crossing is blocked or off the centre line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from navigation.behaviours import DoorPass
+from navigation.doorfix import DoorModel
+from sim import geometry as geo
+from sim.sonar import SonarConfig, SonarModel
+
+SONAR = SonarConfig(profile="coppeliasim", sigma_range_m=0.005)  # the default run's noise
+
+
+def _door(advrob, name):
+    """The doorway's opening (world), its depth, its frame seen from the main room (south of
+    the partition: x through the door, northwards) and its leaves in that frame."""
+    d = advrob.scene.doorway(name)
+    opening = np.asarray(d.opening, dtype=float)
+    frame = np.array([*opening.mean(axis=0), math.pi / 2])
+    leaves = tuple(geo.transform_points(geo.inverse(frame), p) for p in advrob.scene.leaves_of(d))
+    return opening, d.depth, frame, leaves
+
+
+def _approach(sonar, robot, frame, w, psi, u_end, rng, n=30, speed=0.25, dt=0.05):
+    """Poses (n, 3) in the door frame of a straight drive ending at u_end, w (heading psi),
+    and the noisy readings there (the scene's, world frame)."""
+    s = np.arange(n)[::-1] * speed * dt
+    poses = np.column_stack([u_end - s * math.cos(psi), w - s * math.sin(psi), np.full(n, psi)])
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    world = geo.transform_poses(frame, poses)
+    ranges = np.array([sonar.add_noise(sonar.exact_mounted(mounts, p), rng) for p in world])
+    return poses, ranges
+
+
+@pytest.mark.parametrize("name", ["left_door", "right_door"])
+def test_the_approach_fix_finds_the_offset_across_the_door(advrob, robot, name):
+    """Straight approaches off the centre line by up to 0.29 m (0.09 m on the leaf's side:
+    farther, the robot would be in the leaf), heading off by up to 5 deg, the guess centred,
+    aligned and 11-14 cm wrong in depth (off the search grids): every fix within 2 cm across
+    and 3 cm along, and few refused."""
+    opening, depth, frame, leaves = _door(advrob, name)
+    assert len(leaves) == 1  # the leaf swung into the main room
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])
+    model = DoorModel(float(np.ptp(opening[:, 0])), depth, SONAR, mounts, leaves=leaves)
+    rng = np.random.default_rng(7)
+    errors, refused = [], 0
+    for w in (-0.287, -0.143, 0.012, 0.093):
+        for psi in np.radians([-4.7, 0.3, 5.2]):
+            for du in (-0.137, 0.113):
+                poses, ranges = _approach(sonar, robot, frame, w, psi, -0.55, rng)
+                rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
+                loc = model.locate(rel, ranges, np.array([poses[-1, 0] + du, 0.0, 0.0]))
+                if loc is None:
+                    refused += 1
+                    continue
+                errors.append((loc.w - poses[-1, 1], loc.u - poses[-1, 0]))
+    errors = np.abs(np.array(errors))
+    assert refused <= 3
+    assert errors[:, 0].max() < 0.02
+    assert errors[:, 1].max() < 0.03
+    assert np.median(errors[:, 0]) < 0.006
+
+
+def test_no_echo_is_no_fix(robot):
+    mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])
+    model = DoorModel(0.77, 0.18, SONAR, mounts)
+    rel = np.zeros((30, 3))
+    rel[:, 0] = -np.arange(30)[::-1] * 0.0125
+    ranges = np.full((30, robot.n_sonars), np.inf)  # nothing within 1 m
+    assert model.locate(rel, ranges, np.array([-1.5, 0.0, 0.0])) is None
+
+
+def _drive(pose, v, omega, dt=0.05):
+    return np.array(
+        [
+            pose[0] + v * dt * math.cos(pose[2]),
+            pose[1] + v * dt * math.sin(pose[2]),
+            pose[2] + omega * dt,
+        ]
+    )
+
+
+@pytest.mark.parametrize("offset", [-0.3, 0.1])
+def test_a_crossing_off_the_centre_line_backs_off_before_the_posts(advrob, robot, offset):
+    """The estimate says centred, the robot is 0.3 m off (0.1 m towards the leaf): the
+    approach fix says so, the
+    estimate takes it (as the EKF does), and the crossing backs off to the staging distance
+    long before the robot reaches the wall; then it is ready to approach again."""
+    opening, depth, frame, leaves = _door(advrob, "left_door")
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    model = DoorModel(float(np.ptp(opening[:, 0])), depth, SONAR, mounts, leaves=leaves)
+    true = geo.compose(frame, np.array([-1.2, offset, 0.0]))  # at the staging distance
+    shift = geo.compose(frame, np.array([0.0, -offset, 0.0]))[:2] - frame[:2]
+    door = DoorPass(opening, depth, true, sonar_xy=robot.sonar_xy)
+    door.model = model
+    door.phase = "cross"
+    rng = np.random.default_rng(8)
+    events, fixes, closest = [], 0, math.inf
+    for _ in range(400):
+        est = true.copy()
+        est[:2] += shift
+        ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
+        if door.phase == "cross":
+            out = door.cross(est, ranges, true)
+        else:
+            out = door.retreat(est, ranges)
+            if out.done:
+                break
+        events += [kind for kind, _ in out.events]
+        if out.fix is not None:
+            fixes += 1
+            shift = out.fix[0][:2] - true[:2]  # the filter takes the fix
+        true = _drive(true, out.v, out.omega)
+        closest = min(closest, -geo.compose(geo.inverse(frame), true)[0] - depth / 2)
+    assert fixes == 1 and events == ["door_blocked"] and door.retries == 1
+    assert door.phase == "approach"
+    assert closest > 0.3  # the base point stayed 0.3 m short of the wall face
+    assert geo.compose(geo.inverse(frame), true)[0] < -1.05  # back at the staging distance
+
+
+@pytest.mark.parametrize("name", ["left_door", "right_door"])
+def test_a_guess_beyond_the_search_gives_no_fix_rather_than_a_wrong_one(advrob, robot, name):
+    """The estimate 1.1-1.3 m wrong along the normal (the pose lies beyond the search's
+    1 m): refused every time, never a wrong pose."""
+    opening, depth, frame, leaves = _door(advrob, name)
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])
+    model = DoorModel(float(np.ptp(opening[:, 0])), depth, SONAR, mounts, leaves=leaves)
+    rng = np.random.default_rng(9)
+    for du in (1.1, 1.2, -1.3):
+        for w in (-0.2, 0.05):
+            for u_end in (-0.55, -0.8, -1.1):
+                poses, ranges = _approach(sonar, robot, frame, w, 0.05, u_end, rng)
+                rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
+                guess = np.array([poses[-1, 0] + du, 0.0, 0.0])
+                assert model.locate(rel, ranges, guess) is None
