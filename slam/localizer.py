@@ -441,8 +441,10 @@ class Localizer:
         self.ekf.relocalise_position(z, cov)
         self.lost, self._misses = False, 0
         if pose:
-            return "relocalised", f"{what} at {where} failed the gate ({100 * off:.0f} cm off): "
-            "re-localised"
+            return (
+                "relocalised",
+                f"{what} at {where} failed the gate ({100 * off:.0f} cm off): re-localised",
+            )
         # A position that far off may come with a heading error too: let the walls fix it.
         self.ekf.kf.P[2, 2] = max(
             self.ekf.kf.P[2, 2], math.radians(self.cfg.relocalise_sigma_deg) ** 2

@@ -155,3 +155,17 @@ def test_a_turn_the_map_does_not_support_is_refused(robot):
         loc._relocalise_heading(lines, pts, out)
     assert [e[0] for e in out.events] == ["relocalise_refused"]
     assert loc.heading_relocalisations == 0 and loc.ekf.pose == pytest.approx(before)
+
+
+def test_a_door_approach_pose_fix_is_fused_or_relocalises_the_whole_pose(robot):
+    start = np.array([4.3, 1.2, -math.pi / 2])
+    loc = Localizer(robot, LocalizerConfig(), start_f0=start)
+    R = np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2])
+    near = start + np.array([0.02, -0.01, math.radians(1.0)])
+    kind, text = loc.position_fix(near, R)
+    assert kind == "fused" and text.startswith("door approach fix at (4.320, 1.190, -89.0 deg)")
+    far = start + np.array([0.6, 0.0, math.radians(12.0)])  # beyond the 3-dof gate
+    kind, text = loc.position_fix(far, R)
+    assert kind == "relocalised" and text.endswith("failed the gate (60 cm off): re-localised")
+    np.testing.assert_allclose(loc.ekf.pose, far)
+    np.testing.assert_allclose(loc.ekf.cov, R)
