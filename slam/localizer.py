@@ -11,12 +11,13 @@ Two phases:
    (y0 = 0 and x0 = 0) and grows with well-supported lines that match nothing, optionally
    snapped to the F0 axes (indoor walls are orthogonal).
 
-Door passages add position fixes (``position_fix``: measured by the navigator's door
-behaviour from the side sonars, fused through a gate, and re-localising the filter when they
-fail it). A divergence test watches the innovations: when ``divergence_extractions``
-extractions in a row bring long lines that fit neither a wall (2-dof gate) nor an axis (1-dof
-gate), the localiser counts a divergence, stops growing the map and drops its buffer, until a
-line fits again or a door fix re-localises (see ``_diverged``). Optionally the test looks at
+Door passages add position fixes and door approaches pose fixes (``position_fix``: measured
+by the navigator's door behaviour from the sonars, between the posts and before them, fused
+through a gate, and re-localising the filter when they fail it). A divergence test watches
+the innovations: when ``divergence_extractions`` extractions in a row bring long lines that
+fit neither a wall (2-dof gate) nor an axis (1-dof gate), the localiser counts a divergence,
+stops growing the map and drops its buffer, until a line fits again or a door fix
+re-localises (see ``_diverged``). Optionally the test looks at
 the lines of the newest returns only, and a lost filter whose lines are all turned alike off
 the axes re-localises its heading and position against the grid (``_relocalise_heading``).
 

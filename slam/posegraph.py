@@ -16,7 +16,8 @@ sits on the pose it was measured from). Factors:
 * a line fused only for its heading (it matched no wall, its direction is the nearest F0 axis):
   a unary 1-dof factor on theta;
 * a measured position (a door passage, ``navigation.behaviours.DoorPass.fix``): a
-  ``PoseTranslationPrior2D``.
+  ``PoseTranslationPrior2D``; a measured pose (a door approach, ``navigation.doorfix``): a
+  ``PriorFactorPose2``.
 
 Line factors come in two forms (``GraphConfig.factors``), the same measurement to first order:
 
