@@ -7,6 +7,9 @@
 * EKF: one predict from wheel increments plus one update with two observed lines matched to
   the two F0 walls (association, gating and the two filterpy updates included).
   Target: <= 100 us.
+* Door approach fix (``navigation.doorfix``): one fix from 30 readings of a straight approach
+  to advRob's left door, 0.2 m off its centre line, the guess 10 cm wrong in depth. No target
+  (the tour takes three, one per crossing but the one out of the west office).
 """
 
 from __future__ import annotations
@@ -26,7 +29,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _machine import machine_line, verdict
 
-from sim.robot import RobotSpec
+from navigation.doorfix import DoorModel
+from sim import geometry as geo
+from sim.compiled import compile_scene
+from sim.robot import RobotSpec, p3dx
+from sim.scene import load_scene
+from sim.sonar import SonarConfig, SonarModel
 from slam.ekf import LineEKF, MapLine, predict_line
 from slam.lines import Line, polar_to_points
 from slam.odometry import OdometryConfig
@@ -120,10 +128,44 @@ def bench_ekf() -> None:
     )
 
 
+def bench_door_fix() -> None:
+    robot = p3dx()
+    scene = compile_scene(load_scene("advrob"), robot, "advrob")
+    door = scene.scene.doorway("left_door")
+    opening = np.asarray(door.opening, dtype=float)
+    frame = np.array([*opening.mean(axis=0), math.pi / 2])  # from the main room, northwards
+    leaves = tuple(geo.transform_points(geo.inverse(frame), p) for p in scene.scene.leaves_of(door))
+    cfg = SonarConfig(profile="coppeliasim", sigma_range_m=0.005)
+    sonar = SonarModel(cfg, scene.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    model = DoorModel(float(np.ptp(opening[:, 0])), door.depth, cfg, mounts, leaves=leaves)
+    s = np.arange(30)[::-1] * 0.0125  # 0.25 m/s at 20 Hz
+    poses = np.column_stack([-0.55 - s, np.full(30, -0.2), np.zeros(30)])
+    rng = np.random.default_rng(0)
+    world = geo.transform_poses(frame, poses)
+    ranges = np.array([sonar.add_noise(sonar.exact_mounted(mounts, p), rng) for p in world])
+    rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
+    guess = np.array([poses[-1, 0] + 0.1, 0.0, 0.0])
+    loc = model.locate(rel, ranges, guess)  # compiles the kernels on a first run
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(5):
+            loc = model.locate(rel, ranges, guess)
+        best = min(best, (time.perf_counter() - t0) / 5)
+    assert loc is not None and abs(loc.w + 0.2) < 0.02, loc
+    print(
+        f"door approach fix (30 readings, 0.2 m off the centre line): {1e3 * best:.0f} ms, "
+        f"found {100 * loc.w:+.1f} cm across, {100 * (loc.u - poses[-1, 0]):+.1f} cm along "
+        "(no target)"
+    )
+
+
 def main() -> None:
     print(machine_line())
     bench_lines()
     bench_ekf()
+    bench_door_fix()
 
 
 if __name__ == "__main__":
