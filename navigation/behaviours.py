@@ -20,6 +20,7 @@ from sim.geometry import wrap_angle
 LEFT_FRONT, LEFT_REAR = 0, 15  # US1, US16 at +90 deg
 RIGHT_FRONT, RIGHT_REAR = 7, 8  # US8, US9 at -90 deg
 FRONT = (2, 3, 4, 5)  # US3..US6: +30, +10, -10, -30 deg
+REAR = (9, 10, 11, 12, 13, 14)  # US10..US15: -130 ... +130 deg
 LEFT_DIAG, RIGHT_DIAG = 1, 6  # US2 (+50 deg), US7 (-50 deg)
 
 
@@ -145,6 +146,18 @@ class WallFollow:
         return Output(self._last_follow.v, omega, False, events)
 
 
+class Confirm:
+    """True once a condition has held ``n`` calls in a row (a sonar trigger that one false
+    echo or one lost echo cannot fire)."""
+
+    def __init__(self, n: int = 1):
+        self.n, self.count = n, 0
+
+    def __call__(self, condition: bool) -> bool:
+        self.count = self.count + 1 if condition else 0
+        return self.count >= self.n
+
+
 class DoorPass:
     """Cross a doorway: reach a staging pose in front of it, then drive through on its centre
     line, correcting the lateral error from the pose and, between the posts, from the side
@@ -176,6 +189,7 @@ class DoorPass:
         fix_window: int = 30,
         fix_at_m: float = 0.45,
         realign_m: float = 0.08,
+        confirm_steps: int = 1,
     ):
         p0, p1 = np.asarray(opening, dtype=float)
         self.center = 0.5 * (p0 + p1)
@@ -200,6 +214,8 @@ class DoorPass:
         self._periods = 0
         self._retreat_left = 0
         self._stall_periods = stall_periods
+        self._confirm_steps = confirm_steps
+        self._ahead = Confirm(confirm_steps)  # a false echo must not block the crossing
         # The approach fix (``navigation.doorfix``): the readings of the current attempt,
         # located once the robot is ``fix_at_m`` before the wall face.
         self.door_pose = np.array([*self.center, self.heading])
@@ -244,6 +260,7 @@ class DoorPass:
             self._retreat_left = self._stall_periods
             self._hist.clear()
             self._located = False
+            self._ahead = Confirm(self._confirm_steps)
             return Output(0.0, 0.0, events=[("door_blocked", blocked)])
         approach_fix = self._locate(pose, ranges, along, odom)
         # Between the posts both side sonars see the frame: their difference is twice the
@@ -282,20 +299,21 @@ class DoorPass:
             self._wait = self._window // 3
             return None
         self._located = self._check_lateral = True
-        pose = geo.compose(self.door_pose, np.array([loc.u, loc.w, loc.psi]))
+        fixed = geo.compose(self.door_pose, np.array([loc.u, loc.w, loc.psi]))
         J = np.eye(3)
         J[:2, :2] = np.column_stack([self.normal, [-self.normal[1], self.normal[0]]])
-        return pose, J @ np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2]) @ J.T
+        return fixed, J @ np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2]) @ J.T
 
     def _blocked(self, along: float, ranges: np.ndarray) -> str | None:
         """Why the crossing cannot go on before the doorway (None if it can): an echo closer
-        than ``blocked_m`` ahead (centred, the front sonars see the posts no closer than half
-        the opening), or ``stall_periods`` without 2 cm of progress along the centre line."""
+        than ``blocked_m`` ahead for ``confirm_steps`` periods in a row (centred, the front
+        sonars see the posts no closer than half the opening), or ``stall_periods`` without
+        2 cm of progress along the centre line."""
         self._periods += 1
         if along > -0.5 * self.depth:
             return None  # between the posts: they are beside the robot, not ahead
         near = float(np.min(ranges[list(FRONT)]))
-        if near < self.blocked_m:
+        if self._ahead(near < self.blocked_m):
             return f"echo {near:.2f} m ahead before the doorway"
         if self._progress is None or along > self._progress[0] + 0.02:
             self._progress = (along, self._periods)
@@ -309,7 +327,7 @@ class DoorPass:
         again."""
         _, along = self.lateral_error(pose)
         self._retreat_left -= 1
-        rear = float(np.min(ranges[[9, 10, 11, 12, 13, 14]]))
+        rear = float(np.min(ranges[list(REAR)]))
         if along <= -self.staging_m + 0.1 or rear < 0.3 or self._retreat_left <= 0:
             self.phase = "approach"
             return Output(0.0, 0.0, True)
@@ -349,18 +367,6 @@ class DoorPass:
         R = np.column_stack([self.normal, left_dir])
         cov = R @ np.diag([sigma_along**2, 0.015**2]) @ R.T
         return xy, cov
-
-
-class Confirm:
-    """True once a condition has held ``n`` calls in a row (a sonar trigger that one false
-    echo or one lost echo cannot fire)."""
-
-    def __init__(self, n: int = 1):
-        self.n, self.count = n, 0
-
-    def __call__(self, condition: bool) -> bool:
-        self.count = self.count + 1 if condition else 0
-        return self.count >= self.n
 
 
 class ApproachWall:

@@ -260,6 +260,7 @@ class Navigator:
                 speed=self.cfg.door_speed_m_s,
                 sonar_xy=self.robot.sonar_xy,
                 cone_half_angle_rad=self.cone_half_angle,
+                confirm_steps=self.cfg.confirm_steps,
             )
             self._behaviour.model = self._door_model(task.door, self._behaviour.door_pose)
             self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)

@@ -141,3 +141,22 @@ def test_a_guess_beyond_the_search_gives_no_fix_rather_than_a_wrong_one(advrob, 
                 rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
                 guess = np.array([poses[-1, 0] + du, 0.0, 0.0])
                 assert model.locate(rel, ranges, guess) is None
+
+
+def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot):
+    """With ``confirm_steps`` 10 (the faulty-sonar settings) one close echo ahead is noise;
+    ten in a row block the crossing."""
+    opening = np.array([[-0.385, 0.0], [0.385, 0.0]])
+    pose = np.array([0.0, -1.2, math.pi / 2])  # at the staging distance, facing the door
+    door = DoorPass(opening, 0.18, pose, sonar_xy=robot.sonar_xy, confirm_steps=10)
+    door.phase = "cross"
+    clear = np.full(robot.n_sonars, np.inf)
+    spike = clear.copy()
+    spike[3] = 0.1
+    for k in range(30):  # one false echo every third period, moving on
+        pose = pose + np.array([0.0, 0.0125, 0.0])
+        out = door.cross(pose, spike if k % 3 == 0 else clear)
+        assert out.events == [] and door.phase == "cross"
+    for k in range(10):
+        out = door.cross(pose + np.array([0.0, 0.0125 * (k + 1), 0.0]), spike)
+    assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
