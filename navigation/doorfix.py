@@ -32,7 +32,8 @@ class DoorLocation:
     """The last reading's pose in the door frame: ``u`` [m] along the normal through the
     door (negative before it), ``w`` [m] left of the centre line, heading ``psi`` [rad] from
     the normal; the window's cost and the best coarse cost ``ambiguous_m`` or more away in w
-    (on every third reading)."""
+    (on every third reading; a lower bound of it when it is above ``1 + ambiguity`` times
+    the best coarse cost)."""
 
     u: float
     w: float
@@ -88,12 +89,14 @@ class DoorModel:
         rel: np.ndarray,
         ranges: np.ndarray,
         cap: float = 4.0,
+        bound: float = 0.0,
     ) -> np.ndarray:
         """Cost (C,) of each candidate last pose (C, 3) in the door frame: the readings
         ``ranges`` (K, S) of the ring, taken at ``rel`` (K, 3) in the last one's frame,
-        against the model's from there."""
+        against the model's from there; with ``bound``, exact only within ``bound`` times the
+        lowest (``SonarModel.match_costs``)."""
         ranges = ranges[:, self.sonars]
-        return self._model.match_costs(self._mounts, cands, rel, ranges, self.sigma_m, cap)
+        return self._model.match_costs(self._mounts, cands, rel, ranges, self.sigma_m, cap, bound)
 
     def explained(self, pose: np.ndarray, rel: np.ndarray, ranges: np.ndarray) -> tuple[int, int]:
         """(echoes the model puts within 3 sigma of the reading, echoes read) by the
@@ -129,7 +132,9 @@ class DoorModel:
         cands = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         # The coarse grid on every third reading (the last one among them), the fine one on
         # all.
-        coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1])
+        # Only the minimum and the costs within (1 + ambiguity) of it decide: the others are
+        # cut short.
+        coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1], bound=1.0 + ambiguity)
         best = cands[int(np.argmin(coarse))]
         if np.any(np.abs(best - guess) > half - 0.5 * step):
             return None  # on the edge of the search: the minimum may lie beyond it
@@ -139,7 +144,7 @@ class DoorModel:
             return None
         fine_axes = [b + np.arange(-d, d + 1e-9, d / 3) for b, d in zip(best, step, strict=True)]
         fine = np.stack(np.meshgrid(*fine_axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        cost = self.costs(fine, rel, ranges)
+        cost = self.costs(fine, rel, ranges, bound=1.0)
         k = int(np.argmin(cost))
         ok, read = self.explained(fine[k], rel, ranges)
         if read < min_echoes or ok < min_explained * read:

@@ -173,15 +173,24 @@ def _many_kernel(poses, mounts, seg, half, cos_inc, r_min, r_max, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _match_kernel(cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, out):
+def _match_kernel(
+    cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, bound, out
+):
     """For each candidate body pose (C, 3) of the last reading: the sum over the readings
     ``ranges`` (K, S), taken at ``rel`` (K, 3) in the last one's frame, of the capped
     squared error min(((predicted - read) / sigma)^2, cap), a reading with an echo where the
-    model has none or the reverse costing ``cap``; ``out`` (C,)."""
+    model has none or the reverse costing ``cap``; ``out`` (C,).
+
+    With ``bound`` > 0 a candidate's sum stops as soon as it exceeds ``bound`` times the
+    lowest complete sum so far: every sum at or below ``bound`` times the final minimum is
+    then exact (and summed in the same order), every other one is a partial sum above that.
+    """
     pr = np.empty(mounts.shape[0])
     p = np.empty(3)
+    best = np.inf
     for c in range(cands.shape[0]):
         cc, sc = math.cos(cands[c, 2]), math.sin(cands[c, 2])
+        limit = bound * best if bound > 0.0 else np.inf
         total = 0.0
         for k in range(rel.shape[0]):
             p[0] = cands[c, 0] + cc * rel[k, 0] - sc * rel[k, 1]
@@ -197,7 +206,11 @@ def _match_kernel(cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, 
                 else:
                     e = (a - b) / sigma
                     total += min(e * e, cap)
+            if total > limit:
+                break
         out[c] = total
+        if total < best:  # a cut sum exceeds bound * best >= best: never taken
+            best = total
 
 
 _ORIGIN = np.zeros(3)  # the world frame as a body pose
@@ -292,12 +305,15 @@ class SonarModel:
         ranges: np.ndarray,
         sigma_m: float,
         cap: float,
+        bound: float = 0.0,
     ) -> np.ndarray:
         """How badly (C,) each candidate pose (C, 3) of the last of a window of readings
         explains them: ``ranges`` (K, S) of the sensors ``mounts`` (S, 3), taken at ``rel``
         (K, 3) in the last one's frame, against this model's noise-free readings; each
         reading adds min(((predicted - read) / sigma_m)^2, cap), or ``cap`` when only one of
-        the two has an echo (every segment, no broad phase)."""
+        the two has an echo (every segment, no broad phase). With ``bound`` > 0 only the
+        costs within ``bound`` times the lowest are exact; the others are partial sums above
+        that, found sooner (for a search that needs the minimum and its near rivals)."""
         cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
         out = np.empty(len(cands))
         cfg = self.cfg
@@ -313,6 +329,7 @@ class SonarModel:
             cfg.range_max_m,
             sigma_m,
             cap,
+            bound,
             out,
         )
         return out

@@ -246,3 +246,23 @@ def test_match_costs_score_a_window_as_its_definition(advrob, robot):
         want.append(np.where(fp & fm, err, np.where(fp != fm, 4.0, 0.0)).sum())
     assert np.allclose(got, want, rtol=1e-12)
     assert got.min() > 0 and np.ptp(got) > 10
+
+
+def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(advrob, robot):
+    # Cut short, a cost within bound x the minimum is the full one; every other stays above
+    # bound x the minimum (the search's decisions cannot change). A window in front of the
+    # left door, 2 cm of noise, candidates 2 cm and 1 deg around the truth.
+    model = SonarModel(SonarConfig(), advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    rng = np.random.default_rng(6)
+    last = np.array([-10.555, -0.6, math.pi / 2])
+    rel = np.column_stack([-np.arange(12)[::-1] * 0.02, np.zeros(12), np.zeros(12)])
+    ranges = model.exact_many(mounts, geo.transform_poses(last, rel))
+    ranges = ranges + rng.normal(0.0, 0.02, ranges.shape)
+    cands = last + rng.normal(0.0, [0.02, 0.02, 0.02], (400, 3))
+    full = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
+    cut = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0, bound=1.3)
+    near = full <= 1.3 * full.min()
+    assert 10 < near.sum() < 100 and np.any(cut < full)  # some were cut short
+    np.testing.assert_array_equal(cut[near], full[near])
+    assert np.all(cut[~near] > 1.3 * full.min()) and np.all(cut <= full)
