@@ -11,8 +11,9 @@ best explains the last readings, taken along a stretch whose shape dead reckonin
 
 Each reading is scored against the model's by a capped squared error (sigma ``sigma_m``, cap
 ``cap``: a reading the model does not explain, such as a chair, costs the same whatever the
-pose); a fix whose best offset is matched by one ``ambiguous_m`` or more away (within
-``ambiguity`` of its cost) is refused.
+pose). A fix is refused when its best pose lies on the edge of the search, when one
+``ambiguous_m`` or more across explains the readings about as well, or when too few echoes
+were read or explained (``DoorModel.locate``).
 """
 
 from __future__ import annotations
@@ -123,17 +124,17 @@ class DoorModel:
         """The last reading's pose (u, w, psi) in the door frame, searched within ``half``
         of ``guess`` on a grid of ``step``, then on a grid of a third of that around the best.
         ``rel`` (K, 3): each reading's pose in the frame of the last one's; ``ranges``
-        (K, S). None when the best coarse pose is on the edge of the search, when ambiguous,
-        when fewer than ``min_echoes`` echoes were read, or when
-        the model explains fewer than ``min_explained`` of them at the best pose (the doorway
-        is not where the guess says, or something stands in it)."""
+        (K, S). None when the best coarse pose is on the edge of the search, when ambiguous
+        (a pose ``ambiguous_m`` or more across within ``ambiguity`` of the best cost), when
+        fewer than ``min_echoes`` echoes were read, or when the model explains fewer than
+        ``min_explained`` of them at the best pose (the doorway is not where the guess says,
+        or something stands in it)."""
         guess, half, step = (np.asarray(x, dtype=float) for x in (guess, half, step))
         axes = [g + np.arange(-h, h + 1e-9, d) for g, h, d in zip(guess, half, step, strict=True)]
         cands = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         # The coarse grid on every third reading (the last one among them), the fine one on
-        # all.
-        # Only the minimum and the costs within (1 + ambiguity) of it decide: the others are
-        # cut short.
+        # all. Only the minimum and the costs within (1 + ambiguity) of it decide: the others
+        # are cut short.
         coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1], bound=1.0 + ambiguity)
         best = cands[int(np.argmin(coarse))]
         if np.any(np.abs(best - guess) > half - 0.5 * step):

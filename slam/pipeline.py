@@ -332,7 +332,6 @@ def run(
         else None
     )
     localizer = Localizer(cfg.robot, cfg.localisation, start_f0, known_map)
-    cone = math.radians(cfg.sim.sonar.cone_half_angle_deg)
     navigator = Navigator(
         prepared.tasks,
         cfg.robot,
@@ -340,8 +339,7 @@ def run(
         cfg.navigation,
         scene.f0_extent(),
         sim.dt,
-        cone,
-        cfg.sim.sonar,
+        sonar=cfg.sim.sonar,  # its cone, and the door approach fixes' model
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
