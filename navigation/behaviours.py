@@ -185,7 +185,6 @@ class DoorPass:
         cone_half_angle_rad: float = math.radians(15.0),
         blocked_m: float = 0.2,
         stall_periods: int = 60,
-        model: DoorModel | None = None,
         fix_window: int = 30,
         fix_at_m: float = 0.45,
         realign_m: float = 0.08,
@@ -219,7 +218,9 @@ class DoorPass:
         # The approach fix (``navigation.doorfix``): the readings of the current attempt,
         # located once the robot is ``fix_at_m`` before the wall face.
         self.door_pose = np.array([*self.center, self.heading])
-        self.model = model
+        # The doorway's model in the frame ``door_pose`` (set by the caller, which knows the
+        # scene's leaves and the ring); None: no approach fix.
+        self.model: DoorModel | None = None
         self._window = fix_window
         self._fix_at = fix_at_m
         self.realign_m = realign_m

@@ -32,15 +32,11 @@ from sim.sonar import SonarConfig, SonarModel
 class DoorLocation:
     """The last reading's pose in the door frame: ``u`` [m] along the normal through the
     door (negative before it), ``w`` [m] left of the centre line, heading ``psi`` [rad] from
-    the normal; the window's cost and the best coarse cost ``ambiguous_m`` or more away in w
-    (on every third reading; a lower bound of it when it is above ``1 + ambiguity`` times
-    the best coarse cost)."""
+    the normal."""
 
     u: float
     w: float
     psi: float
-    cost: float
-    rival_cost: float
 
 
 class DoorModel:
@@ -150,5 +146,4 @@ class DoorModel:
         ok, read = self.explained(fine[k], rel, ranges)
         if read < min_echoes or ok < min_explained * read:
             return None
-        rival = float(coarse[far].min()) if far.any() else math.inf
-        return DoorLocation(*fine[k], float(cost[k]), rival)
+        return DoorLocation(*(float(x) for x in fine[k]))

@@ -229,8 +229,13 @@ class SonarModel:
         """``segments``: a ``sim.compiled.Segments``; ``grid``: an optional
         ``sim.compiled.SegmentGrid`` built with at least the ring's reach as radius."""
         self.cfg = cfg
-        self._half = math.radians(cfg.cone_half_angle_deg)
-        self._cos_inc = math.cos(math.radians(cfg.incidence_max_deg))
+        # The kernels' cone arguments: half-angle, cosine of the incidence limit, range limits.
+        self._cone = (
+            math.radians(cfg.cone_half_angle_deg),
+            math.cos(math.radians(cfg.incidence_max_deg)),
+            cfg.range_min_m,
+            cfg.range_max_m,
+        )
         self._a = segments.a
         self._d = segments.b - segments.a
         self._n = segments.n
@@ -268,15 +273,11 @@ class SonarModel:
         """``exact`` for sensors mounted at ``mounts`` (S, 3: x, y, yaw; float, contiguous) on
         a body at ``pose`` (3,), the broad-phase cell that of ``at`` (default: the body's)."""
         bx, by = pose[:2] if at is None else at[:2]
-        cfg = self.cfg
         return _cone_ranges(
             pose,
             mounts,
             self._candidates(float(bx), float(by)),
-            self._half,
-            self._cos_inc,
-            cfg.range_min_m,
-            cfg.range_max_m,
+            *self._cone,
         )
 
     def exact_many(self, mounts: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -284,15 +285,11 @@ class SonarModel:
         every segment (no broad phase: for small local models, or poses spread wide)."""
         poses = np.ascontiguousarray(poses, dtype=float).reshape(-1, 3)
         out = np.empty((len(poses), len(mounts)))
-        cfg = self.cfg
         _many_kernel(
             poses,
             np.ascontiguousarray(mounts, dtype=float),
             self._all.rows,
-            self._half,
-            self._cos_inc,
-            cfg.range_min_m,
-            cfg.range_max_m,
+            *self._cone,
             out,
         )
         return out
@@ -316,17 +313,13 @@ class SonarModel:
         that, found sooner (for a search that needs the minimum and its near rivals)."""
         cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
         out = np.empty(len(cands))
-        cfg = self.cfg
         _match_kernel(
             cands,
             np.ascontiguousarray(rel, dtype=float),
             np.ascontiguousarray(ranges, dtype=float),
             np.ascontiguousarray(mounts, dtype=float),
             self._all.rows,
-            self._half,
-            self._cos_inc,
-            cfg.range_min_m,
-            cfg.range_max_m,
+            *self._cone,
             sigma_m,
             cap,
             bound,
