@@ -119,16 +119,23 @@ def find_corner(
             if any(np.min(np.hypot(*(line.endpoints() - q).T)) > meet_m for line in (a, b)):
                 continue
             keep = None if recency is None else (a if recency[i] >= recency[jb] else b)
-            a, b = orthogonalise(a, b, keep)
-            for x_wall, y_wall in ((a, b), (b, a)):
-                f0 = _frame(x_wall, y_wall)
-                if f0 is None:
-                    continue
-                corner = _make_corner(x_wall, y_wall, f0)
-                score = x_wall.n_points + y_wall.n_points
-                if best is None or score > best[0]:
-                    best = (score, corner)
+            corner = corner_of(a, b, keep)
+            score = a.n_points + b.n_points
+            if corner is not None and (best is None or score > best[0]):
+                best = (score, corner)
     return None if best is None else best[1]
+
+
+def corner_of(a: Line, b: Line, keep: Line | None = None) -> Corner | None:
+    """The corner frame of two nearly orthogonal walls (``orthogonalise``d, ``keep`` keeping
+    its direction), or None if they do not form a right-handed corner with both walls
+    extending away from it in either order."""
+    a, b = orthogonalise(a, b, keep)
+    for x_wall, y_wall in ((a, b), (b, a)):
+        f0 = _frame(x_wall, y_wall)
+        if f0 is not None:
+            return _make_corner(x_wall, y_wall, f0)
+    return None
 
 
 def _make_corner(x_wall: Line, y_wall: Line, f0: np.ndarray) -> Corner:

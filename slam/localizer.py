@@ -40,13 +40,14 @@ from sim.compiled import CompiledScene
 from sim.robot import RobotSpec
 from sim.strict import StrictModel
 from slam.ekf import LineEKF, MapLine
-from slam.frame0 import Corner, find_corner
+from slam.frame0 import Corner, corner_of, find_corner
 from slam.grid import OccupancyGrid
 from slam.hough import HoughConfig, hough_lines
-from slam.lines import Line
+from slam.lines import Line, line_in_frame
 from slam.odometry import Odometry, OdometryConfig
 from slam.scan import BufferPoints, ScanBuffer, ScanConfig
 from slam.segment import SegmentConfig
+from slam.wallpair import PairAverage, pairs_seeing, parallel_pairs
 
 
 class LocalizerConfig(StrictModel):
@@ -72,6 +73,24 @@ class LocalizerConfig(StrictModel):
     f0_min_points: int = Field(20, ge=2)
     f0_angle_tol_deg: float = Field(5.0, gt=0)
     f0_meet_m: float = Field(0.8, gt=0, description="walls end this close to their corner")
+    f0_settle_readings: int = Field(
+        60,
+        ge=0,
+        description="once a corner is found, the robot stands still for this many readings and "
+        "the parallel side sonars (US1/US16, US8/US9) measure the walls they see: the corner "
+        "then takes those directions and distances instead of the buffer's, which the "
+        "odometry's heading drift bends (README, 'Localisation'); 0: take the corner as found",
+    )
+    f0_settle_min_pairs: int = Field(
+        20, ge=2, description="... a wall measured so needs this many pair readings"
+    )
+    f0_settle_tilt_deg: float = Field(
+        12.0,
+        gt=0,
+        lt=90,
+        description="... taken only while the wall's normal is this close to the pair's beams "
+        "(within the cone both readings are perpendicular distances)",
+    )
     start_sigma_m: float = Field(0.02, ge=0, description="prior std when F0 is given")
     start_sigma_deg: float = Field(1.0, ge=0)
     update_min_points: int = Field(30, ge=2, description="lines used by the EKF need this many")
@@ -193,6 +212,7 @@ class LocalizerOutput:
     headings: list[tuple[Line, float]] = field(default_factory=list)  # (line, F0 axis) fused
     added: list[tuple[Line, int]] = field(default_factory=list)  # lines that made new walls
     candidates: list[Line] = field(default_factory=list)  # every line long enough for updates
+    settling: bool = False  # F0's corner is being measured: the robot must stand still
 
 
 class Localizer:
@@ -204,15 +224,20 @@ class Localizer:
         cfg: LocalizerConfig,
         start_f0: np.ndarray | None = None,
         known_map: list[MapLine] | None = None,
+        sonar_range_m: float = math.inf,
     ):
         """``start_f0``: the robot's start pose in F0 when it is known (no bootstrap); None to
         find F0 from a corner. ``known_map``: a fixed line map in F0 (it does not grow); None
-        to start from the two F0 walls and grow."""
+        to start from the two F0 walls and grow. ``sonar_range_m``: the sonars' reach (a wall
+        beyond it is not waited for while F0's corner is measured)."""
         self.known_map = known_map
         self.robot = robot
         self.cfg = cfg
         self.odometry = Odometry(robot, cfg.odometry, np.zeros(3))
         self.buffer = ScanBuffer(cfg.scan, robot.sonar_xy, robot.sonar_yaw)
+        self.sonar_range_m = sonar_range_m
+        self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
+        self._settle: _Settle | None = None  # F0's corner, being measured standing still
         self.ekf: LineEKF | None = None
         self.f0_from_odom: np.ndarray | None = None  # pose of the odometry frame in F0
         self._k = 0
@@ -278,15 +303,22 @@ class Localizer:
         ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
-        self.buffer.add(self.odometry.pose, self.odometry.cov, ranges)
-        self._new_since_extract += int(np.isfinite(ranges).sum())
         out = LocalizerOutput(self.odometry.pose.copy(), self.f0_known, None, None)
         out.increments = (ds_r, ds_l)
-        if self._k % self.cfg.extract_every_steps == 0:
-            self._extract(out)
+        if self._settle is not None:
+            # Readings taken standing still would pile up on a few spots of the buffer.
+            self._settle_step(ds_r, ds_l, ranges, out)
+        else:
+            self._buffer_and_extract(ranges, out)
         if self.ekf is not None:
             out.f0_known, out.pose_f0, out.cov_f0 = True, self.ekf.pose, self.ekf.cov
         return out
+
+    def _buffer_and_extract(self, ranges: np.ndarray, out: LocalizerOutput) -> None:
+        self.buffer.add(self.odometry.pose, self.odometry.cov, ranges)
+        self._new_since_extract += int(np.isfinite(ranges).sum())
+        if self._k % self.cfg.extract_every_steps == 0:
+            self._extract(out)
 
     def _extract(self, out: LocalizerOutput) -> None:
         bp = self.buffer.points(self.odometry.pose, self.odometry.cov)
@@ -484,13 +516,83 @@ class Localizer:
         )
         if corner is None:
             return
+        if cfg.f0_settle_readings > 0:
+            tilt = math.radians(cfg.f0_settle_tilt_deg)
+            xy, yaw = self.robot.sonar_xy, self.robot.sonar_yaw
+            averages = []
+            for wall in (corner.x_wall, corner.y_wall):
+                seeing = pairs_seeing(wall, self._pairs, xy, yaw, tilt, self.sonar_range_m)
+                averages.append(PairAverage(wall, seeing, xy, yaw, tilt) if seeing else None)
+            if any(a is not None for a in averages):
+                self._settle = _Settle(corner, self.odometry.pose.copy(), averages)
+                out.settling = True
+                names = [
+                    f"the {axis} wall with sonars "
+                    + ", ".join(f"{i + 1}/{j + 1}" for i, j in a.pairs)
+                    for axis, a in zip(("x-axis", "y-axis"), averages, strict=True)
+                    if a is not None
+                ]
+                text = f"F0 corner seen: standing still to measure {' and '.join(names)}"
+                out.events.append(("f0_settle", text))
+                return
+        self._found(corner, out, "")
+
+    def _settle_step(self, ds_r: float, ds_l: float, ranges: np.ndarray, out) -> None:
+        """One reading while F0's corner is measured: the robot is asked to stand still, and
+        the readings it takes standing still feed the pair averages (a pair needs no
+        registration). Moving again clears them: they would mix two poses."""
+        s = self._settle
+        s.readings += 1
+        if abs(ds_r) + abs(ds_l) > 1e-4:  # still moving (the stop takes a reading or two)
+            s.still = 0
+            for a in s.averages:
+                if a is not None:
+                    a.clear()
+        else:
+            s.still += 1
+            for a in s.averages:
+                if a is not None:
+                    a.add(ranges)
+        cfg = self.cfg
+        if s.still < cfg.f0_settle_readings and s.readings < 2 * cfg.f0_settle_readings:
+            out.settling = True
+            return
+        # The corner's walls, found at the detection, in the base frame of now.
+        rel = geo.compose(geo.inverse(self.odometry.pose), s.odom_pose)
+        walls = [_moved(w, rel) for w in (s.corner.x_wall, s.corner.y_wall)]
+        measured = []
+        floor_a = math.radians(0.05)
+        for k, a in enumerate(s.averages):
+            line = None if a is None else a.line(cfg.f0_settle_min_pairs, floor_a, 0.001)
+            if line is not None:
+                walls[k] = line
+                measured.append((k, line))
+        corner = None
+        if measured:
+            keep = min(measured, key=lambda m: m[1].cov[0, 0])
+            corner = corner_of(walls[0], walls[1], walls[keep[0]])
+        if corner is None:
+            self._settle = None
+            self._found(_moved_corner(s.corner, rel), out, "; the side sonars measured no wall")
+            return
+        self._settle = None
+        texts = [
+            f"{('x', 'y')[k]}-axis wall {math.degrees(line.alpha):.2f} deg "
+            f"+/- {math.degrees(math.sqrt(line.cov[0, 0])):.2f} "
+            f"({len(s.averages[k])} pair readings)"
+            for k, line in measured
+        ]
+        self._found(corner, out, f"; standing still {s.still} readings: {', '.join(texts)}")
+
+    def _found(self, corner: Corner, out: LocalizerOutput, how: str) -> None:
         out.corner = corner
         self._start_tracking(corner.robot_in_f0, corner.cov, corner)
         p = corner.robot_in_f0
         out.events.append(
             (
                 "f0_found",
-                f"F0 found: robot at ({p[0]:.3f}, {p[1]:.3f}, {math.degrees(p[2]):.1f} deg) in F0",
+                f"F0 found: robot at ({p[0]:.3f}, {p[1]:.3f}, {math.degrees(p[2]):.1f} deg) "
+                f"in F0{how}",
             )
         )
 
@@ -526,6 +628,36 @@ class Localizer:
                     f"r {wall.r:.3f} m (sigma {100 * math.sqrt(wall.cov[1, 1]):.1f} cm)",
                 )
             )
+
+
+@dataclass
+class _Settle:
+    """F0's corner as found (base frame at ``odom_pose``) while its walls are measured."""
+
+    corner: Corner
+    odom_pose: np.ndarray
+    averages: list[PairAverage | None]  # x-axis wall, y-axis wall (None: no pair sees it)
+    readings: int = 0
+    still: int = 0  # readings in a row standing still
+
+
+def _moved(line: Line, rel: np.ndarray) -> Line:
+    """``line`` given in the frame whose pose is ``rel`` (in the frame wanted)."""
+    alpha, r = line_in_frame(line, rel)
+    ends = geo.transform_points(rel, line.endpoints())
+    t = np.sort(ends @ np.array([-math.sin(alpha), math.cos(alpha)]))
+    return Line(alpha, r, line.cov, line.n_points, float(t[0]), float(t[1]))
+
+
+def _moved_corner(corner: Corner, rel: np.ndarray) -> Corner:
+    """``corner`` seen from a base frame moved to ``rel`` (the old base frame's pose in it)."""
+    return Corner(
+        geo.compose(rel, corner.f0_in_base),
+        geo.compose(geo.inverse(corner.f0_in_base), geo.inverse(rel)),
+        corner.cov,
+        _moved(corner.x_wall, rel),
+        _moved(corner.y_wall, rel),
+    )
 
 
 def _common_drift(bp: BufferPoints, idx: np.ndarray) -> tuple[np.ndarray, float]:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from navigation.navigator import Doorway, Navigator, StepOutcome, Task
+from navigation.navigator import Doorway, NavCommand, Navigator, StepOutcome, Task
 from sim import geometry as geo
 from sim.backend import Backend
 from sim.compiled import CompiledScene, compile_scene
@@ -331,7 +331,9 @@ def run(
         if cfg.localisation.line_map == "scene"
         else None
     )
-    localizer = Localizer(cfg.robot, cfg.localisation, start_f0, known_map)
+    localizer = Localizer(
+        cfg.robot, cfg.localisation, start_f0, known_map, cfg.sim.sonar.range_max_m
+    )
     navigator = Navigator(
         prepared.tasks,
         cfg.robot,
@@ -402,7 +404,8 @@ def run(
         t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, sonar
         nis.extend(est.nis)
         if est.f0_known:
-            if est.scan_base is not None:  # lines were extracted: the map may have changed
+            # F0 just found, or lines extracted: the map is new or may have changed.
+            if est.corner is not None or est.scan_base is not None:
                 walls = _known_walls(localizer.ekf.map)
                 if len(walls) != n_walls or est.nis:  # new walls, or known ones seen further
                     n_walls = len(walls)
@@ -443,6 +446,9 @@ def run(
                             logger.graph(graph.online_poses())
                 except RuntimeError as e:  # gtsam: e.g. an indeterminant system
                     graph, graph_error = None, _graph_failed(e, frame.t, logger)
+        elif est.settling:  # F0's corner is being measured standing still
+            command = NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "settle")
+            done = False
         else:
             command = bootstrap.update(est.odom_pose, sonar, frame.t)
             done = False
