@@ -138,7 +138,13 @@ def bench_door_fix() -> None:
     cfg = SonarConfig(profile="coppeliasim", sigma_range_m=0.005)
     sonar = SonarModel(cfg, scene.sonar)
     mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
-    model = DoorModel(float(np.ptp(opening[:, 0])), door.depth, cfg, mounts, leaves=leaves)
+    width = float(np.ptp(opening[:, 0]))
+    models = {
+        "the doorway": DoorModel(width, door.depth, cfg, mounts, leaves=leaves),
+        "the scene's faces within 2 m": DoorModel(
+            width, door.depth, cfg, mounts, faces=scene.faces_near(frame[:2], 2.0, frame)
+        ),
+    }
     s = np.arange(30)[::-1] * 0.0125  # 0.25 m/s at 20 Hz
     poses = np.column_stack([-0.55 - s, np.full(30, -0.2), np.zeros(30)])
     rng = np.random.default_rng(0)
@@ -146,19 +152,20 @@ def bench_door_fix() -> None:
     ranges = np.array([sonar.add_noise(sonar.exact_mounted(mounts, p), rng) for p in world])
     rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
     guess = np.array([poses[-1, 0] + 0.1, 0.0, 0.0])
-    loc = model.locate(rel, ranges, guess)  # compiles the kernels on a first run
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
+    for name, model in models.items():
+        loc = model.locate(rel, ranges, guess)  # compiles the kernels on a first run
+        best = math.inf
         for _ in range(5):
-            loc = model.locate(rel, ranges, guess)
-        best = min(best, (time.perf_counter() - t0) / 5)
-    assert loc is not None and abs(loc.w + 0.2) < 0.02, loc
-    print(
-        f"door approach fix (30 readings, 0.2 m off the centre line): {1e3 * best:.0f} ms, "
-        f"found {100 * loc.w:+.1f} cm across, {100 * (loc.u - poses[-1, 0]):+.1f} cm along "
-        "(no target)"
-    )
+            t0 = time.perf_counter()
+            for _ in range(5):
+                loc = model.locate(rel, ranges, guess)
+            best = min(best, (time.perf_counter() - t0) / 5)
+        assert loc is not None and abs(loc.w + 0.2) < 0.02, loc
+        print(
+            f"door approach fix against {name} (30 readings, 0.2 m off the centre line): "
+            f"{1e3 * best:.0f} ms, found {100 * loc.w:+.1f} cm across, "
+            f"{100 * (loc.u - poses[-1, 0]):+.1f} cm along (no target)"
+        )
 
 
 def main() -> None:

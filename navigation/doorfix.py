@@ -53,18 +53,28 @@ class DoorModel:
         wall_m: float = 2.0,
         leaves: tuple[np.ndarray, ...] = (),
         sigma_m: float = 0.02,
+        faces: np.ndarray | None = None,
     ):
         """``leaves``: the door's open leaves, polygons (N, 2) in the door frame;
-        ``sigma_m``: the spread of a reading about the model's (noise and modelling)."""
+        ``sigma_m``: the spread of a reading about the model's (noise and modelling);
+        ``faces``: (K, 3, 2) segments a, b and their outward normals in the door frame, the
+        scene's own faces around the doorway, used instead of the doorway alone (of them only
+        those an approaching robot can see: in front of the opening's far side, facing it)."""
         self.sigma_m = sigma_m
         h, w = 0.5 * depth, 0.5 * width
-        a = np.array([[-h, w], [-h, -w], [-h, w], [-h, -w]])
-        b = np.array([[-h, w + wall_m], [-h, -w - wall_m], [h, w], [h, -w]])
-        for poly in leaves:
-            poly = np.asarray(poly, dtype=float)
-            a, b = np.vstack([a, poly]), np.vstack([b, np.roll(poly, -1, axis=0)])
-        d = b - a
-        n = np.column_stack([d[:, 1], -d[:, 0]]) / np.linalg.norm(d, axis=1)[:, None]
+        if faces is not None:
+            faces = np.asarray(faces, dtype=float)
+            front = np.minimum(faces[:, 0, 0], faces[:, 1, 0]) < h
+            keep = front & (faces[:, 2, 0] < 0.5)  # not the far side's faces (normal +x)
+            a, b, n = faces[keep, 0], faces[keep, 1], faces[keep, 2]
+        else:
+            a = np.array([[-h, w], [-h, -w], [-h, w], [-h, -w]])
+            b = np.array([[-h, w + wall_m], [-h, -w - wall_m], [h, w], [h, -w]])
+            for poly in leaves:
+                poly = np.asarray(poly, dtype=float)
+                a, b = np.vstack([a, poly]), np.vstack([b, np.roll(poly, -1, axis=0)])
+            d = b - a
+            n = np.column_stack([d[:, 1], -d[:, 0]]) / np.linalg.norm(d, axis=1)[:, None]
         self._model = SonarModel(
             sonar.model_copy(update={"sigma_range_m": 0.0, "dropout_prob": 0.0}),
             Segments(a, b, n, np.zeros(len(a), dtype=int)),

@@ -71,6 +71,18 @@ class NavigationConfig(StrictModel):
         description="locate the robot across a doorway from the sonars before it enters "
         "(navigation.doorfix; needs the ring's model)",
     )
+    door_model: str = Field(
+        "scene",
+        pattern="^(doorway|scene)$",
+        description="what the approach fix matches the echoes against: the doorway alone (its "
+        "wall face, posts and open leaves) or every face the scene file has within "
+        "door_model_radius_m of it (walls, furniture: the default; on the way out of the west "
+        "office the office's west wall, 0.5 m beside the door, left the doorway alone "
+        "explaining too few echoes for a fix)",
+    )
+    door_model_radius_m: float = Field(
+        2.0, gt=0, description="... the scene's faces this close to the opening's centre"
+    )
     door_retries: int = Field(
         3, ge=0, description="times a blocked crossing backs off and tries again"
     )
@@ -92,6 +104,7 @@ class Doorway:
     opening: np.ndarray  # (2, 2)
     depth: float
     leaves: tuple[np.ndarray, ...] = ()  # open door leaves, polygons (N, 2)
+    faces: np.ndarray | None = None  # (K, 3, 2): the scene's faces near it: a, b, outward normal
 
 
 @dataclass
@@ -455,7 +468,18 @@ class Navigator:
         width = float(np.linalg.norm(door.opening[1] - door.opening[0]))
         to_door = geo.inverse(door_pose)
         leaves = tuple(geo.transform_points(to_door, poly) for poly in door.leaves)
-        return DoorModel(width, door.depth, self.sonar, mounts, leaves=leaves)
+        faces = None
+        if self.cfg.door_model == "scene" and door.faces is not None:
+            c, s = math.cos(to_door[2]), math.sin(to_door[2])
+            faces = np.stack(
+                [
+                    geo.transform_points(to_door, door.faces[:, 0]),
+                    geo.transform_points(to_door, door.faces[:, 1]),
+                    door.faces[:, 2] @ np.array([[c, s], [-s, c]]),  # rotated by to_door[2]
+                ],
+                axis=1,
+            )
+        return DoorModel(width, door.depth, self.sonar, mounts, leaves=leaves, faces=faces)
 
     def set_known_walls(self, walls: np.ndarray) -> None:
         """Wall segments (K, 2, 2) in the navigator's frame that the localiser can see when in

@@ -158,6 +158,25 @@ class CompiledScene:
             np.shape(pose_world)
         )
 
+    def faces_near(self, centre: np.ndarray, radius: float, frame: np.ndarray) -> np.ndarray:
+        """The sonar-visible faces (K, 3, 2: ends a, b and the outward normal) that come
+        within ``radius`` of ``centre`` (world frame), expressed in the frame whose pose in the
+        world is ``frame``."""
+        seg = self.sonar
+        d = seg.b - seg.a
+        t = np.clip(((centre - seg.a) * d).sum(axis=1) / (d * d).sum(axis=1), 0.0, 1.0)
+        near = np.hypot(*(seg.a + t[:, None] * d - centre).T) < radius
+        to = geo.inverse(np.asarray(frame, dtype=float))
+        c, s = math.cos(to[2]), math.sin(to[2])
+        return np.stack(
+            [
+                geo.transform_points(to, seg.a[near]),
+                geo.transform_points(to, seg.b[near]),
+                seg.n[near] @ np.array([[c, s], [-s, c]]),  # rotated by to[2]
+            ],
+            axis=1,
+        )
+
     def f0_extent(self) -> tuple[float, float, float, float]:
         """Bounding box ``[xmin, xmax, ymin, ymax]`` in F0 of the scene's bounds."""
         xmin, xmax, ymin, ymax = self.bounds

@@ -266,11 +266,13 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
             d = scene.scene.doorway(step.door)
             opening = geo.transform_points(to_f0, np.asarray(d.opening, dtype=float))
             leaves = tuple(geo.transform_points(to_f0, p) for p in scene.scene.leaves_of(d))
+            centre = np.mean(np.asarray(d.opening, dtype=float), axis=0)
+            faces = scene.faces_near(centre, nav.door_model_radius_m, scene.f0_pose)
             tasks.append(
                 Task(
                     "door",
                     d.name,
-                    door=Doorway(d.name, opening, d.depth, leaves),
+                    door=Doorway(d.name, opening, d.depth, leaves, faces),
                     timeout_s=step.timeout_s or nav.door_timeout_s,
                 )
             )

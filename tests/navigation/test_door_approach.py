@@ -67,6 +67,37 @@ def test_the_approach_fix_finds_the_offset_across_the_door(advrob, robot, name):
     assert np.median(errors[:, 0]) < 0.006
 
 
+def test_the_scenes_faces_give_the_fix_leaving_the_west_office(advrob, robot):
+    """Out of the west office through the left door, the office's west wall runs 0.5 m
+    beside the door: the doorway alone explains too few of the echoes to give a fix (57-69 %
+    on the tour); matched against the scene's faces within 2 m of the door, every approach
+    gets one, within 2 cm across and 3 cm along."""
+    d = advrob.scene.doorway("left_door")
+    opening = np.asarray(d.opening, dtype=float)
+    frame = np.array([*opening.mean(axis=0), -math.pi / 2])  # from the office, southwards
+    width = float(np.ptp(opening[:, 0]))
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])
+    doorway = DoorModel(width, d.depth, SONAR, mounts)  # its leaf is on the far side
+    faces = advrob.faces_near(opening.mean(axis=0), 2.0, frame)
+    scene = DoorModel(width, d.depth, SONAR, mounts, faces=faces)
+    rng = np.random.default_rng(5)
+    errors, doorway_fixes = [], 0
+    for w in (-0.12, 0.0, 0.1):
+        for psi in np.radians([-3.1, 2.4]):
+            for du in (-0.12, 0.1):
+                poses, ranges = _approach(sonar, robot, frame, w, psi, -0.55, rng)
+                rel = geo.transform_poses(geo.inverse(poses[-1]), poses)
+                guess = np.array([poses[-1, 0] + du, 0.0, 0.0])
+                doorway_fixes += doorway.locate(rel, ranges, guess) is not None
+                loc = scene.locate(rel, ranges, guess)
+                assert loc is not None
+                errors.append((loc.w - poses[-1, 1], loc.u - poses[-1, 0]))
+    errors = np.abs(np.array(errors))
+    assert doorway_fixes <= 2
+    assert errors[:, 0].max() < 0.02 and errors[:, 1].max() < 0.03
+
+
 def test_no_echo_is_no_fix(robot):
     mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])
     model = DoorModel(0.77, 0.18, SONAR, mounts)
