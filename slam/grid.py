@@ -40,14 +40,18 @@ def logit(p: float) -> float:
 
 class GridConfig(StrictModel):
     resolution_m: float = Field(0.05, gt=0, le=1.0, description="cell side [m]")
-    # Tuned on the tour with the true poses (seeds 0-3, F1 of occupied cells against the scene):
-    # p_hit 0.65 / t 0.1 m gave 0.62, 0.6 / 0.05 m 0.75, 0.58 / 0.05 m 0.79 (precision 0.74,
-    # recall 0.86), 0.55 / 0.05 m 0.81 with recall down to 0.80. Weak hits need several views.
+    # Tuned first on the tour with the true poses (seeds 0-3, F1 of occupied cells against the
+    # scene): p_hit 0.65 / t 0.1 m gave 0.62, 0.6 / 0.05 m 0.75, 0.58 / 0.05 m 0.79. Then with
+    # the pose graph's poses (seeds 0-9, the maps rebuilt from saved runs; F1 / chamfer): 0.58 /
+    # edge 0.5 / free 0.4 gave 0.746 / 6.1 cm, 0.55 0.762, with free 0.42 0.770, with edge 0.52
+    # 0.780, 0.54 / 0.53 / 0.42 0.802 / 5.6 cm, a flat arc of 0.535 / 0.535 / 0.42 0.802 / 5.56
+    # cm; held out (seeds 20-29) the flat arc gave 0.802 / 5.62 cm against 0.725 / 6.45. Weak
+    # hits need several views; an echo says only that something is on the arc, not where.
     p_hit: float = Field(
-        0.58, gt=0.5, lt=1, description="occupancy of a cell on the beam axis at z"
+        0.535, gt=0.5, lt=1, description="occupancy of a cell on the beam axis at z"
     )
-    p_hit_edge: float = Field(0.5, ge=0.5, lt=1, description="... at the edge of the cone")
-    p_free: float = Field(0.4, gt=0, lt=0.5, description="occupancy of a cell before the echo")
+    p_hit_edge: float = Field(0.535, ge=0.5, lt=1, description="... at the edge of the cone")
+    p_free: float = Field(0.42, gt=0, lt=0.5, description="occupancy of a cell before the echo")
     thickness_m: float = Field(0.05, gt=0, description="obstacle thickness t (the hit arc's width)")
     clamp_min: float = Field(-2.0, lt=0)
     clamp_max: float = Field(3.5, gt=0)

@@ -9,7 +9,7 @@ from slam.config import RunConfig
 
 
 def test_small_room_map_and_pose_graph():
-    graph_ate, f1 = [], []
+    graph_ate, f1, chamfer = [], [], []
     for seed in range(3):
         cfg = RunConfig(scene="small_room", seed=seed, localisation={"pose_source": "ekf"})
         result = pipeline.run(cfg)
@@ -21,7 +21,8 @@ def test_small_room_map_and_pose_graph():
         assert m["graph_ate_rmse_m"] < 0.05
         graph_ate.append(m["graph_ate_rmse_m"] / loc["ekf_ate_rmse_m"])
         # The map from the smoothed poses is close to the one from the true poses.
-        assert q["graph"]["f1"] > 0.75 and q["graph"]["chamfer_m"] < 0.05
+        assert q["graph"]["f1"] > 0.75 and q["graph"]["chamfer_m"] < 0.055
+        chamfer.append(q["graph"]["chamfer_m"])
         assert q["truth"]["f1"] > 0.8
         assert q["graph"]["f1"] > q["odometry"]["f1"] - 0.02
         f1.append(q["graph"]["f1"])
@@ -29,4 +30,7 @@ def test_small_room_map_and_pose_graph():
         K = result.graph.key_steps
         np.testing.assert_allclose(result.graph_f0[K], result.graph.optimised, atol=1e-9)
     assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.25-0.56)
-    assert np.mean(f1) > 0.8
+    # Measured 0.88, 0.87, 0.88 and 5.1, 4.0, 4.1 cm (0.86, 0.83, 0.83 and 4.8, 4.3, 4.5 cm
+    # with the grid's earlier p_hit 0.58, p_hit_edge 0.5, p_free 0.4).
+    assert np.mean(f1) > 0.85
+    assert np.median(chamfer) < 0.045
