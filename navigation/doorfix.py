@@ -62,12 +62,14 @@ class DoorModel:
         those an approaching robot can see: in front of the opening's far side, facing it)."""
         self.sigma_m = sigma_m
         h, w = 0.5 * depth, 0.5 * width
+        keep = None
         if faces is not None:
-            faces = np.asarray(faces, dtype=float)
+            faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
             front = np.minimum(faces[:, 0, 0], faces[:, 1, 0]) < h
             keep = front & (faces[:, 2, 0] < 0.5)  # not the far side's faces (normal +x)
+        if keep is not None and keep.any():
             a, b, n = faces[keep, 0], faces[keep, 1], faces[keep, 2]
-        else:
+        else:  # the doorway alone (also when the scene has nothing on this side)
             a = np.array([[-h, w], [-h, -w], [-h, w], [-h, -w]])
             b = np.array([[-h, w + wall_m], [-h, -w - wall_m], [h, w], [h, -w]])
             for poly in leaves:
