@@ -133,6 +133,8 @@ class PairAverage:
 
     def add(self, ranges: np.ndarray) -> None:
         for i, j in self.pairs:
+            if not (math.isfinite(ranges[i]) and math.isfinite(ranges[j])):
+                continue  # no echo on one of them
             alpha, r, ok = pair_walls(
                 ranges[i : i + 1],
                 ranges[j : j + 1],
