@@ -470,15 +470,7 @@ class Navigator:
         leaves = tuple(geo.transform_points(to_door, poly) for poly in door.leaves)
         faces = None
         if self.cfg.door_model == "scene" and door.faces is not None:
-            c, s = math.cos(to_door[2]), math.sin(to_door[2])
-            faces = np.stack(
-                [
-                    geo.transform_points(to_door, door.faces[:, 0]),
-                    geo.transform_points(to_door, door.faces[:, 1]),
-                    door.faces[:, 2] @ np.array([[c, s], [-s, c]]),  # rotated by to_door[2]
-                ],
-                axis=1,
-            )
+            faces = geo.transform_faces(to_door, door.faces)
         return DoorModel(width, door.depth, self.sonar, mounts, leaves=leaves, faces=faces)
 
     def set_known_walls(self, walls: np.ndarray) -> None:

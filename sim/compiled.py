@@ -166,16 +166,8 @@ class CompiledScene:
         d = seg.b - seg.a
         t = np.clip(((centre - seg.a) * d).sum(axis=1) / (d * d).sum(axis=1), 0.0, 1.0)
         near = np.hypot(*(seg.a + t[:, None] * d - centre).T) < radius
-        to = geo.inverse(np.asarray(frame, dtype=float))
-        c, s = math.cos(to[2]), math.sin(to[2])
-        return np.stack(
-            [
-                geo.transform_points(to, seg.a[near]),
-                geo.transform_points(to, seg.b[near]),
-                seg.n[near] @ np.array([[c, s], [-s, c]]),  # rotated by to[2]
-            ],
-            axis=1,
-        )
+        faces = np.stack([seg.a[near], seg.b[near], seg.n[near]], axis=1)
+        return geo.transform_faces(geo.inverse(np.asarray(frame, dtype=float)), faces)
 
     def f0_extent(self) -> tuple[float, float, float, float]:
         """Bounding box ``[xmin, xmax, ymin, ymax]`` in F0 of the scene's bounds."""

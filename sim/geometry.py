@@ -61,6 +61,20 @@ def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return out
 
 
+def transform_faces(pose: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Faces (K, 3, 2: ends a, b and a unit normal) given in the frame ``pose`` (its pose in
+    the parent), expressed in the parent frame: the ends moved, the normal only turned."""
+    faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
+    return np.stack(
+        [
+            transform_points(pose, faces[:, 0]),
+            transform_points(pose, faces[:, 1]),
+            faces[:, 2] @ rot2(float(pose[2])).T,
+        ],
+        axis=1,
+    )
+
+
 def transform_poses(pose: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Map poses (N, 3) given in frame ``pose`` into its parent frame."""
     poses = np.atleast_2d(np.asarray(poses, dtype=float))

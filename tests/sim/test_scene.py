@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from sim import geometry as geo
 from sim.compiled import compile_scene
 from sim.scene import SceneError, builtin_scenes, load_scene, parse_scene
 
@@ -210,3 +211,20 @@ def test_cli_refuses_bad_scene_with_exit_2(cli, scene_dict, tmp_path):
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert "walls[0].colour: unknown key" in lines[0]
     assert not out.exists()  # nothing was created for a refused input
+
+
+def test_faces_near_a_doorway_are_the_scenes_faces_in_the_frame_asked(advrob):
+    """``faces_near`` in a door frame: the ends moved into it and the normals only turned
+    (back in the world they are the scene's own segments, with unit outward normals)."""
+    d = advrob.scene.doorway("left_door")
+    centre = np.asarray(d.opening, dtype=float).mean(axis=0)
+    frame = np.array([*centre, math.pi / 2])
+    faces = advrob.faces_near(centre, 2.0, frame)
+    assert 20 < len(faces) < len(advrob.sonar.a)
+    world = geo.transform_faces(frame, faces)
+    seg = advrob.sonar
+    k = [int(np.argmin(np.hypot(*(seg.a - a).T))) for a in world[:, 0]]
+    np.testing.assert_allclose(world[:, 0], seg.a[k], atol=1e-12)
+    np.testing.assert_allclose(world[:, 1], seg.b[k], atol=1e-12)
+    np.testing.assert_allclose(world[:, 2], seg.n[k], atol=1e-12)
+    assert np.all(np.hypot(*(faces[:, 0] - faces[:, 1]).T) > 0)
