@@ -46,33 +46,34 @@ def parallel_pairs(
     return out
 
 
-def pair_walls(
-    d_i: np.ndarray,
-    d_j: np.ndarray,
+def pair_wall(
+    d_i: float,
+    d_j: float,
     xy_i: np.ndarray,
     xy_j: np.ndarray,
     yaw: float,
     max_tilt_rad: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The wall (alpha, r) in the base frame that readings d_i, d_j (arrays) of the parallel
-    pair at ``xy_i``, ``xy_j`` pointing along ``yaw`` imply, and a mask of the readings whose
-    wall normal lies within ``max_tilt_rad`` of the beam (only then are both readings
-    perpendicular distances; beyond the cone they are not, and the result means nothing)."""
-    d_i, d_j = np.asarray(d_i, float), np.asarray(d_j, float)
-    b = np.asarray(xy_i, float) - np.asarray(xy_j, float)
-    length = float(np.hypot(*b))
-    beta = math.atan2(b[1], b[0])
-    c = (d_j - d_i) / length  # = cos(alpha - beta)
-    ok = np.isfinite(c) & (np.abs(c) < 1.0)
-    off = np.arccos(np.clip(c, -1.0, 1.0))
+) -> tuple[float, float] | None:
+    """The wall (alpha, r) in the base frame that one reading d_i, d_j of the parallel pair
+    at ``xy_i``, ``xy_j`` pointing along ``yaw`` implies; None without both echoes or when
+    the wall's normal would lie more than ``max_tilt_rad`` off the beam (only within the cone
+    are both readings perpendicular distances; beyond it the result means nothing)."""
+    bx, by = float(xy_i[0] - xy_j[0]), float(xy_i[1] - xy_j[1])
+    length = math.hypot(bx, by)
+    c = (d_j - d_i) / length if math.isfinite(d_i) and math.isfinite(d_j) else math.nan
+    if not abs(c) < 1.0:  # also NaN
+        return None
+    beta, off = math.atan2(by, bx), math.acos(c)  # c = cos(alpha - beta)
     # Of the two normals with that projection on the baseline, the one near the beam.
-    a_plus, a_minus = beta + off, beta - off
-    near_plus = np.abs(geo.wrap_angle(a_plus - yaw)) <= np.abs(geo.wrap_angle(a_minus - yaw))
-    alpha = geo.wrap_angle(np.where(near_plus, a_plus, a_minus))
-    ok &= np.abs(geo.wrap_angle(alpha - yaw)) <= max_tilt_rad
-    n = np.stack([np.cos(alpha), np.sin(alpha)], axis=-1)
-    r = 0.5 * (d_i + n @ np.asarray(xy_i, float) + d_j + n @ np.asarray(xy_j, float))
-    return alpha, r, ok
+    alpha = min(
+        (geo.wrap_angle(beta + off), geo.wrap_angle(beta - off)),
+        key=lambda a: abs(geo.wrap_angle(a - yaw)),
+    )
+    if abs(geo.wrap_angle(alpha - yaw)) > max_tilt_rad:
+        return None
+    n = (math.cos(alpha), math.sin(alpha))
+    r = 0.5 * (d_i + d_j + n[0] * (xy_i[0] + xy_j[0]) + n[1] * (xy_i[1] + xy_j[1]))
+    return alpha, float(r)
 
 
 def pairs_seeing(
@@ -133,19 +134,17 @@ class PairAverage:
 
     def add(self, ranges: np.ndarray) -> None:
         for i, j in self.pairs:
-            if not (math.isfinite(ranges[i]) and math.isfinite(ranges[j])):
-                continue  # no echo on one of them
-            alpha, r, ok = pair_walls(
-                ranges[i : i + 1],
-                ranges[j : j + 1],
+            wall = pair_wall(
+                float(ranges[i]),
+                float(ranges[j]),
                 self.xy[i],
                 self.xy[j],
                 float(self.yaw[i]),
                 self.max_tilt,
             )
-            if not ok[0]:
+            if wall is None:
                 continue
-            a, rr = float(alpha[0]), float(r[0])
+            a, rr = wall
             if (
                 abs(geo.wrap_angle(a - self.prior.alpha)) <= self.gate_rad
                 and abs(rr - self.prior.r) <= self.gate_m

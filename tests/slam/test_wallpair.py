@@ -12,7 +12,7 @@ from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
 from slam.lines import Line
 from slam.localizer import Localizer, LocalizerConfig, LocalizerOutput
-from slam.wallpair import PairAverage, pair_walls, pairs_seeing, parallel_pairs
+from slam.wallpair import PairAverage, pair_wall, pairs_seeing, parallel_pairs
 
 SONAR = SonarConfig(profile="coppeliasim", sigma_range_m=0.005)  # the default run's noise
 TILT = math.radians(12.0)
@@ -43,23 +43,21 @@ def test_the_p3dx_has_a_parallel_pair_on_each_side(robot):
 @pytest.mark.parametrize("tilt_deg", [-11.0, -4.0, 0.0, 2.5, 9.0])
 def test_one_reading_of_a_pair_gives_the_walls_direction_and_distance(empty_room, robot, tilt_deg):
     """Exact cone readings of the north wall (y = 10) with the left pair, the robot turned
-    off parallel: (alpha, r) in the base frame exactly; beyond the cone, masked out."""
+    off parallel: (alpha, r) in the base frame exactly; beyond the cone, or with one echo
+    missing, none."""
     sonar = SonarModel(SONAR, empty_room.sonar)
     pose = np.array([5.0, 9.45, math.radians(tilt_deg)])
     d = sonar.exact_mounted(_mounts(robot), pose)
-    alpha, r, ok = pair_walls(
-        d[[0]], d[[15]], robot.sonar_xy[0], robot.sonar_xy[15], robot.sonar_yaw[0], TILT
-    )
-    assert ok[0]
-    assert abs(geo.wrap_angle(float(alpha[0]) - (math.pi / 2 - pose[2]))) < 1e-9
-    assert abs(float(r[0]) - 0.55) < 1e-9
+    xy, yaw = robot.sonar_xy, float(robot.sonar_yaw[0])
+    wall = pair_wall(d[0], d[15], xy[0], xy[15], yaw, TILT)
+    assert wall is not None
+    assert abs(geo.wrap_angle(wall[0] - (math.pi / 2 - pose[2]))) < 1e-9
+    assert abs(wall[1] - 0.55) < 1e-9
+    assert pair_wall(d[0], math.inf, xy[0], xy[15], yaw, TILT) is None  # one echo only
     # Turned 20 deg the rear sensor sees the wall off its cone's edge: not a perpendicular.
     pose[2] = math.radians(20.0)
     d = sonar.exact_mounted(_mounts(robot), pose)
-    _, _, ok = pair_walls(
-        d[[0]], d[[15]], robot.sonar_xy[0], robot.sonar_xy[15], robot.sonar_yaw[0], TILT
-    )
-    assert not ok[0]
+    assert pair_wall(d[0], d[15], xy[0], xy[15], yaw, TILT) is None
 
 
 def test_the_average_of_a_pair_has_the_scatter_it_reports(empty_room, robot):
