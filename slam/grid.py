@@ -19,11 +19,20 @@ Log-odds add up (l += inverse model - l0, with l0 = 0) and are clamped to ``[cla
 clamp_max]``. The cells of each cone are found in a fixed window around it by a compiled
 (numba) loop, which makes the same cells and increments as numpy array operations over the
 windows did, in the same order, at half the cost; no Python loop runs over cells.
+
+**Rebuilding a run's map** (``OccupancyGrid.rebuild``, used for the maps written after a run)
+takes a second pass that says where on each arc the echo came from. The sensor returns the
+nearest surface in its cone, usually one small patch of the arc; the first pass's map says
+which arc cells are walls seen from elsewhere. The second pass gives each arc cell the hit
+``l_peak * (P(c) / max_arc P) ** gamma`` of the first pass's occupancy ``P`` (an echo's
+responsibility, as in the E-step of EM), with the same free cone, stopping ``free_gap_m``
+short of the arc (a pose a few centimetres off must not clear the wall it is looking at).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import cv2
 import numba
@@ -63,6 +72,21 @@ class GridConfig(StrictModel):
     occupied_thresh: float = Field(0.65, gt=0, lt=1, description="p above this is occupied")
     free_thresh: float = Field(0.196, gt=0, lt=1, description="p below this is free")
     log_every_steps: int = Field(100, ge=1, description="send the grid to the .rrd every N steps")
+    # The second pass of a rebuilt map (module docstring). Tuned on the pose graph's maps of
+    # seeds 0-9 and 20-29 (rebuilt from saved runs; median F1 / chamfer, plain map 0.802 / 5.59
+    # cm): p 0.6 gamma 16 gap 0 gave 0.834 / 4.98 cm, gap 0.05 m 0.836 / 4.87, p_free 0.44 as
+    # well 0.838 / 4.88 with 76 % of the free cells below free_thresh (74 % plain); gamma 8
+    # 0.833 / 4.95; a weaker free cone (p_free 0.475) 0.857 / 4.44 cm but only 54 % free.
+    rebuild: Literal["attributed", "plain"] = Field(
+        "attributed",
+        description="maps rebuilt after a run: with the second, attributing pass or one pass",
+    )
+    attributed_p_hit: float = Field(0.61, gt=0.5, lt=1, description="arc cell of the max P")
+    attributed_gamma: float = Field(16.0, gt=0, description="sharpness of the attribution")
+    attributed_p_free: float = Field(0.44, gt=0, lt=0.5)
+    attributed_free_gap_m: float = Field(
+        0.05, ge=0, description="the second pass's free cone stops this short of the arc"
+    )
     evaluate: bool = Field(
         True,
         description="after the run, measure the maps built from each pose source against the "
@@ -143,7 +167,7 @@ class OccupancyGrid:
         sxy = self.sonar_xy[use] @ np.array([[c, s], [-s, c]]) + pose[:2]
         yaw = self.sonar_yaw[use] + pose[2]
         u = np.column_stack([np.cos(yaw), np.sin(yaw)])
-        flat, cos_phi, occ = _cone_cells(
+        flat, cos_phi, occ, _ = _cone_cells(
             sxy,
             u,
             z,
@@ -173,6 +197,44 @@ class OccupancyGrid:
         """Fuse a whole run: poses (N, 3) in F0 (rows with NaN are skipped) and ranges (N, S)."""
         for p, z in zip(poses, ranges, strict=True):
             self.update(p, z)
+        return self
+
+    def rebuild(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
+        """The map of a whole run from poses (N, 3) in F0 (rows with NaN are skipped) and ranges
+        (N, S), replacing the grid's contents: ``integrate``, then with ``cfg.rebuild ==
+        "attributed"`` the second pass over the same readings, each echo's hit given to the arc
+        cells in proportion to the first pass's occupancy (module docstring)."""
+        self.logodds[:] = 0.0
+        self.integrate(poses, ranges)
+        if self.cfg.rebuild == "plain":
+            return self
+        prior = self.probability().reshape(-1)
+        self.logodds[:] = 0.0
+        poses, ranges = np.asarray(poses, dtype=float), np.asarray(ranges, dtype=float)
+        ok = np.all(np.isfinite(poses), axis=1)
+        cfg = self.cfg
+        _attributed_pass(
+            self.logodds.reshape(-1),
+            prior,
+            np.ascontiguousarray(poses[ok]),
+            np.ascontiguousarray(ranges[ok]),
+            self.sonar_xy,
+            self.sonar_yaw,
+            self.origin,
+            self.resolution,
+            self._box,
+            0.5 * cfg.thickness_m,
+            self._cos_half,
+            self.height,
+            self.width,
+            cfg.attributed_free_gap_m,
+            logit(cfg.attributed_p_hit),
+            cfg.attributed_gamma,
+            logit(cfg.attributed_p_free),
+            self.clear_range if cfg.clear_on_inf else -1.0,
+            cfg.clamp_min,
+            cfg.clamp_max,
+        )
         return self
 
     # ---------------------------------------------------------------------------------------
@@ -224,23 +286,24 @@ class OccupancyGrid:
 
 
 @numba.njit(cache=True, nogil=True)
-def _cone_cells(sxy, u, z, hit, origin, res, box, half_t, cos_half, height, width):
+def _cone_cells(sxy, u, z, hit, origin, res, box, half_t, cos_half, height, width, gap=0.0):
     """The cells of each sonar's cone, in (sonar, row, column) order: flat indices, the
     cosine of their bearing off the beam axis, and whether they are on the echo's arc (else
     free). A cone of reading ``z`` lies in a box of ``box`` cells around the point z/2 along
     its axis; a cell is in it when its centre is within the half-angle and closer than
-    z + half_t; it is occupied within half_t of an echo's z, free before it (up to z for no
-    echo)."""
+    z + half_t; it is occupied within half_t of an echo's z, free before z - half_t - gap (up
+    to z for no echo). Also the sonar (row of ``sxy``) of every cell."""
     n_max = sxy.shape[0] * box * box
     flat = np.empty(n_max, dtype=np.int64)
     cos_out = np.empty(n_max)
     occ = np.empty(n_max, dtype=np.bool_)
+    sonar = np.empty(n_max, dtype=np.int64)
     m = 0
     for i in range(sxy.shape[0]):
         sx, sy, u0, u1, zi = sxy[i, 0], sxy[i, 1], u[i, 0], u[i, 1], z[i]
         r0 = math.floor(((sy + 0.5 * (zi + half_t) * u1) - origin[1]) / res) - box // 2
         c0 = math.floor(((sx + 0.5 * (zi + half_t) * u0) - origin[0]) / res) - box // 2
-        free_to = zi - half_t if hit[i] else zi
+        free_to = zi - half_t - gap if hit[i] else zi
         for a in range(box):
             row = r0 + a
             dy = origin[1] + (row + 0.5) * res - sy
@@ -259,8 +322,9 @@ def _cone_cells(sxy, u, z, hit, origin, res, box, half_t, cos_half, height, widt
                 flat[m] = row * width + col
                 cos_out[m] = cos_phi
                 occ[m] = on_arc
+                sonar[m] = i
                 m += 1
-    return flat[:m], cos_out[:m], occ[:m]
+    return flat[:m], cos_out[:m], occ[:m], sonar[:m]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -271,6 +335,56 @@ def _fuse(grid, flat, value, lo, hi):
     for k in range(flat.shape[0]):
         g = grid[flat[k]]
         grid[flat[k]] = min(max(g, lo), hi)
+
+
+@numba.njit(cache=True, nogil=True)
+def _attributed_pass(
+    grid, prior, poses, ranges, sonar_xy, sonar_yaw, origin, res, box, half_t, cos_half,
+    height, width, gap, l_peak, gamma, l_free, clear_range, lo, hi,
+):  # fmt: skip
+    """The second pass of ``OccupancyGrid.rebuild`` over all readings: the cone cells of each
+    reading (``_cone_cells`` with the free gap), each arc cell c of sonar i incremented by
+    ``l_peak * (prior[c] / max over i's arc of prior) ** gamma``, the free cells by ``l_free``;
+    a reading's increments are added, then its cells clamped, as in ``_fuse``. ``inf``
+    readings clear up to ``clear_range`` when it is positive."""
+    n_s = sonar_xy.shape[0]
+    sxy = np.empty((n_s, 2))
+    u = np.empty((n_s, 2))
+    z = np.empty(n_s)
+    hit = np.empty(n_s, dtype=np.bool_)
+    arc_max = np.empty(n_s)
+    for k in range(poses.shape[0]):
+        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+        m = 0
+        for i in range(n_s):
+            r = ranges[k, i]
+            echo = math.isfinite(r)
+            if not echo and not (clear_range > 0.0 and r == math.inf):
+                continue
+            sxy[m, 0] = poses[k, 0] + c * sonar_xy[i, 0] - s * sonar_xy[i, 1]
+            sxy[m, 1] = poses[k, 1] + s * sonar_xy[i, 0] + c * sonar_xy[i, 1]
+            yaw = sonar_yaw[i] + poses[k, 2]
+            u[m, 0], u[m, 1] = math.cos(yaw), math.sin(yaw)
+            z[m] = r if echo else clear_range
+            hit[m] = echo
+            m += 1
+        if m == 0:
+            continue
+        flat, _, occ, sonar = _cone_cells(
+            sxy[:m], u[:m], z[:m], hit[:m], origin, res, box, half_t, cos_half, height, width,
+            gap,
+        )  # fmt: skip
+        arc_max[:m] = 0.0
+        for j in range(flat.shape[0]):
+            if occ[j] and prior[flat[j]] > arc_max[sonar[j]]:
+                arc_max[sonar[j]] = prior[flat[j]]
+        for j in range(flat.shape[0]):
+            if occ[j]:
+                grid[flat[j]] += l_peak * (prior[flat[j]] / arc_max[sonar[j]]) ** gamma
+            else:
+                grid[flat[j]] += l_free
+        for j in range(flat.shape[0]):
+            grid[flat[j]] = min(max(grid[flat[j]], lo), hi)
 
 
 def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:

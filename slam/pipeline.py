@@ -544,18 +544,19 @@ def _final_maps(
 ) -> tuple[OccupancyGrid, str, dict]:
     """The map to write — rebuilt from the pose graph's trajectory when there is one, else the
     grid built online with the EKF — and, with ``grid.evaluate``, the quality of the map each
-    pose source (graph, EKF, odometry, truth) gives against the scene. The online grid is the
+    pose source (graph, EKF, odometry, truth) gives against the scene, every one rebuilt the
+    same way (``OccupancyGrid.rebuild``). With ``grid.rebuild: plain`` the online grid is the
     EKF's map already (the same poses, in the same order), so it is not built again."""
     ref = reference(scene, online) if cfg.grid.evaluate else None
     final, final_from, quality = online, "ekf", {}
     for name, p in poses.items():
         if not np.isfinite(p).any() or (ref is None and name != "graph"):
             continue
-        if name == "ekf":
+        if name == "ekf" and cfg.grid.rebuild == "plain":
             g = online
         else:
             g = make_grid(cfg.grid, scene.f0_extent(), cfg.robot, cfg.sim.sonar)
-            g.integrate(p, ranges)
+            g.rebuild(p, ranges)
         if ref is not None:
             quality[name] = map_quality(g, ref).as_dict()
         if name == "graph":

@@ -209,3 +209,94 @@ def test_the_compiled_inverse_model_is_the_numpy_one_exactly(robot):
         touched += len(flat)
     assert np.array_equal(g.logodds, want)
     assert touched > 10_000 and (want == cfg.clamp_max).any() and (want == cfg.clamp_min).any()
+
+
+def _attributed(g: OccupancyGrid, prior: np.ndarray, pose, ranges) -> None:
+    """The second pass of ``rebuild`` for one reading, with a given prior."""
+    from slam.grid import _attributed_pass
+
+    cfg = g.cfg
+    _attributed_pass(
+        g.logodds.reshape(-1),
+        prior.reshape(-1).astype(float),
+        np.atleast_2d(np.asarray(pose, dtype=float)),
+        np.atleast_2d(np.asarray(ranges, dtype=float)),
+        g.sonar_xy,
+        g.sonar_yaw,
+        g.origin,
+        g.resolution,
+        g._box,
+        0.5 * cfg.thickness_m,
+        g._cos_half,
+        g.height,
+        g.width,
+        cfg.attributed_free_gap_m,
+        logit(cfg.attributed_p_hit),
+        cfg.attributed_gamma,
+        logit(cfg.attributed_p_free),
+        -1.0,
+        cfg.clamp_min,
+        cfg.clamp_max,
+    )
+
+
+def test_the_attributed_pass_gives_the_hit_to_the_arc_cells_the_prior_believes_in():
+    g = _one_sonar_grid(attributed_gamma=4.0, attributed_free_gap_m=0.1)
+    pose = np.array([1.0 + RES / 2, 2.0 + RES / 2, 0.0])
+    x0, y0 = pose[:2]
+    plain = _one_sonar_grid()
+    plain.update(pose, np.array([0.6]))
+    arc = plain.logodds > 0
+    prior = np.full(g.logodds.shape, 0.5)
+    wall = g.cell_of(np.array([x0 + 0.6 * math.cos(0.15), y0 + 0.6 * math.sin(0.15)]))
+    assert arc[wall[0], wall[1]]
+    prior[wall[0], wall[1]] = 0.8
+    _attributed(g, prior, pose, [0.6])
+    l_peak, l_free = logit(g.cfg.attributed_p_hit), logit(g.cfg.attributed_p_free)
+    # The arc: l_peak where the prior is largest, scaled by (P / P_max)^gamma elsewhere.
+    assert g.logodds[wall[0], wall[1]] == pytest.approx(l_peak, rel=1e-6)
+    others = arc.copy()
+    others[wall[0], wall[1]] = False
+    np.testing.assert_allclose(g.logodds[others], l_peak * (0.5 / 0.8) ** 4, rtol=1e-6)
+    # The free cone stops the gap short of the arc; nothing changes beyond the arc.
+    assert _value_at(g, x0 + 0.3, y0) == pytest.approx(l_free)
+    assert _value_at(g, x0 + 0.52, y0) == 0.0 and _value_at(g, x0 + 0.8, y0) == 0.0
+    assert set(np.flatnonzero(g.logodds)) <= set(np.flatnonzero(plain.logodds))
+
+
+def test_a_rebuilt_map_puts_a_post_where_the_arcs_agree():
+    """Readings of a thin post from around it: one pass smears each echo over its 30 deg arc;
+    the attributing pass keeps the hits where the arcs cross, at the post."""
+    post, radius = np.array([2.0, 2.0]), 0.03
+    poses, ranges = [], []
+    for bearing in np.radians(np.arange(-70.0, 71.0, 5.0)):
+        for aim in np.radians([-10.0, 0.0, 10.0]):
+            for d in (0.6, 0.8):
+                xy = post - d * np.array([math.cos(bearing), math.sin(bearing)])
+                poses.append([*xy, bearing + aim])
+                ranges.append([d - radius])
+    poses, ranges = np.array(poses), np.array(ranges)
+    spread, occupied = {}, {}
+    for kind in ("plain", "attributed"):
+        g = _one_sonar_grid(rebuild=kind)
+        g.rebuild(poses, ranges)
+        rows, cols = np.nonzero(g.logodds > 0)
+        xs, ys = g.cell_centres(rows, cols)
+        w = g.logodds[rows, cols]
+        spread[kind] = float(np.sum(w * np.hypot(xs - post[0], ys - post[1])) / np.sum(w))
+        occupied[kind] = set(np.flatnonzero(g.occupied()))
+    # Measured: the positive log-odds 8.2 cm from the post on average in one pass, 6.2 cm in
+    # two; 13 occupied cells, 9 of them kept; the four cells at the post occupied in both.
+    assert spread["attributed"] < 0.8 * spread["plain"]
+    assert occupied["attributed"] < occupied["plain"]
+    at_post = {
+        int(np.ravel_multi_index(tuple(g.cell_of(post + d)), g.logodds.shape))
+        for d in np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * 0.01
+    }
+    assert at_post <= occupied["attributed"]
+    # Rebuilding replaces the grid's contents: the same readings again, the same map.
+    g = _one_sonar_grid()
+    g.rebuild(poses, ranges)
+    once = g.logodds.copy()
+    g.rebuild(poses, ranges)
+    np.testing.assert_array_equal(g.logodds, once)

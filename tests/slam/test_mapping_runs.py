@@ -30,7 +30,8 @@ def test_small_room_map_and_pose_graph():
         K = result.graph.key_steps
         np.testing.assert_allclose(result.graph_f0[K], result.graph.optimised, atol=1e-9)
     assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.25-0.56)
-    # Measured 0.88, 0.87, 0.88 and 5.1, 4.0, 4.1 cm (0.86, 0.83, 0.83 and 4.8, 4.3, 4.5 cm
-    # with the grid's earlier p_hit 0.58, p_hit_edge 0.5, p_free 0.4).
+    # Measured 0.90, 0.90, 0.88 and 5.1, 4.0, 4.1 cm with the attributing rebuild (0.88, 0.87,
+    # 0.88 and 5.1, 4.0, 4.1 cm in one pass; 0.86, 0.83, 0.83 and 4.8, 4.3, 4.5 cm with the
+    # grid's earlier p_hit 0.58, p_hit_edge 0.5, p_free 0.4).
     assert np.mean(f1) > 0.85
     assert np.median(chamfer) < 0.045
