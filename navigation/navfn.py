@@ -2,8 +2,11 @@
 
 The local planner follows this field downhill, which is what keeps it out of the local minima
 of purely reactive avoidance (a goal behind a door leaf, a U of chairs). Unknown space counts
-as free; remembered echo cells are inflated by about half the robot's width. The grid graph
-(8-connected, edge length in metres) is built once; each plan only reweights it.
+as free; remembered echo cells are inflated by about half the robot's width. The graph is the
+grid itself, 8-connected, an edge as long as the step between the cell centres; Dijkstra runs
+compiled on it (a binary heap), with the same edge weights and the same sums as the sparse
+graph of ``scipy.sparse.csgraph.dijkstra``, whose field it reproduces bit for bit (a shortest
+distance does not depend on the order in which ties leave the heap).
 
 Coastal navigation (Roy, Burgard, Fox & Thrun, ICRA 1999): a sonar robot localises only where
 a known wall is within range, so a cell further than ``range_m`` from every known wall costs
@@ -16,9 +19,8 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 _BLOCKED_COST = 1e6  # cost of entering a blocked cell: finite, so the field is defined there
 
@@ -31,23 +33,10 @@ class NavigationFunction:
         self.origin = np.array([xmin, ymin], dtype=float)
         self.cell = cell_m
         self.shape = (math.ceil((ymax - ymin) / cell_m), math.ceil((xmax - xmin) / cell_m))
-        rows, cols = self.shape
-        idx = np.arange(rows * cols).reshape(rows, cols)
-        src, dst, length = [], [], []
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            a, b = _neighbour_pairs(idx, dr, dc)
-            src.append(a)
-            dst.append(b)
-            length.append(np.full(a.size, cell_m * math.hypot(dr, dc)))
-        src, dst = np.concatenate(src + dst), np.concatenate(dst + src)  # both directions
-        length = np.concatenate(length + length)
-        # Edges sorted by row of the (dst, src) matrix once, so each plan only fills in the
-        # weights of a fixed CSR structure.
-        order = np.lexsort((src, dst))
-        self._src, self._dst, self._len = src[order], dst[order], length[order]
-        self._n = rows * cols
-        self._indptr = np.searchsorted(self._dst, np.arange(self._n + 1)).astype(np.int32)
-        self._indices = self._src.astype(np.int32)
+        # The 8 neighbour offsets and their edge lengths [m].
+        steps = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
+        self._steps = np.array(steps, dtype=np.int64)
+        self._lengths = np.array([cell_m * math.hypot(dr, dc) for dr, dc in steps])
         self.cost = np.zeros(self.shape)
         self.goal: np.ndarray | None = None
         self._inputs: tuple | None = None  # (blocked, goal cell, cell cost) of the last plan
@@ -79,14 +68,8 @@ class NavigationFunction:
             self.goal = np.asarray(goal_xy, dtype=float).copy()
             return  # the field would come out the same
         self._inputs = (blocked, inputs[1], None if cell_cost is None else cell_cost.copy())
-        flat = blocked.ravel()
-        weight = self._len * np.where(flat[self._src] | flat[self._dst], _BLOCKED_COST, 1.0)
-        if cell_cost is not None:
-            cc = cell_cost.ravel()
-            weight = weight * (0.5 * (cc[self._src] + cc[self._dst]))
-        graph = csr_matrix((weight, self._indices, self._indptr), shape=(self._n, self._n))
-        dist = dijkstra(graph, directed=True, indices=inputs[1])
-        self.cost = dist.reshape(self.shape)
+        cc = np.zeros((0, 0)) if cell_cost is None else np.asarray(cell_cost)
+        self.cost = _dijkstra(blocked, cc, r, c, self._steps, self._lengths, _BLOCKED_COST)
         self.goal = np.asarray(goal_xy, dtype=float).copy()
 
     def value(self, xy: np.ndarray) -> np.ndarray:
@@ -112,12 +95,63 @@ def _same_inputs(a: tuple, b: tuple) -> bool:
     return np.array_equal(cost_a, cost_b)
 
 
-def _neighbour_pairs(idx: np.ndarray, dr: int, dc: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat indices of every cell and of its neighbour at offset (dr, dc), where both exist."""
-    rows, cols = idx.shape
-    r = np.arange(max(0, -dr), rows - max(0, dr))
-    c = np.arange(max(0, -dc), cols - max(0, dc))
-    return idx[np.ix_(r, c)].ravel(), idx[np.ix_(r + dr, c + dc)].ravel()
+@numba.njit(cache=True, nogil=True)
+def _dijkstra(blocked, cell_cost, r0, c0, steps, lengths, blocked_cost):
+    """Cost-to-go from every cell to (r0, c0) on the 8-connected grid: an edge costs its
+    length, times ``blocked_cost`` when either end is blocked, times the mean of its ends'
+    ``cell_cost`` (none when that is empty). Binary heap with lazy deletion."""
+    rows, cols = blocked.shape
+    has_cost = cell_cost.shape[0] > 0
+    dist = np.full((rows, cols), np.inf)
+    done = np.zeros((rows, cols), dtype=np.bool_)
+    cap = 8 * rows * cols + 1
+    heap_d = np.empty(cap)
+    heap_i = np.empty(cap, dtype=np.int64)
+    dist[r0, c0] = 0.0
+    heap_d[0], heap_i[0], n = 0.0, r0 * cols + c0, 1
+    while n:
+        d, node = heap_d[0], heap_i[0]
+        n -= 1
+        # Pop: move the last item to the root and sift it down.
+        if n:
+            hd, hi, k = heap_d[n], heap_i[n], 0
+            while True:
+                child = 2 * k + 1
+                if child >= n:
+                    break
+                if child + 1 < n and heap_d[child + 1] < heap_d[child]:
+                    child += 1
+                if heap_d[child] >= hd:
+                    break
+                heap_d[k], heap_i[k] = heap_d[child], heap_i[child]
+                k = child
+            heap_d[k], heap_i[k] = hd, hi
+        r, c = node // cols, node % cols
+        if done[r, c]:
+            continue
+        done[r, c] = True
+        for e in range(steps.shape[0]):
+            rr, cc = r + steps[e, 0], c + steps[e, 1]
+            if rr < 0 or rr >= rows or cc < 0 or cc >= cols or done[rr, cc]:
+                continue
+            w = lengths[e] * (blocked_cost if blocked[r, c] or blocked[rr, cc] else 1.0)
+            if has_cost:
+                # The ends' sum in the array's own precision, as numpy sums them.
+                w = w * (0.5 * (cell_cost[rr, cc] + cell_cost[r, c]))
+            nd = d + w
+            if nd < dist[rr, cc]:
+                dist[rr, cc] = nd
+                # Push: append and sift up.
+                k = n
+                n += 1
+                while k:
+                    parent = (k - 1) // 2
+                    if heap_d[parent] <= nd:
+                        break
+                    heap_d[k], heap_i[k] = heap_d[parent], heap_i[parent]
+                    k = parent
+                heap_d[k], heap_i[k] = nd, rr * cols + cc
+    return dist
 
 
 def blocked_cells(points: np.ndarray, target: NavigationFunction, radius_m: float) -> np.ndarray:

@@ -201,23 +201,15 @@ class OccupancyGrid:
 
     def rebuild(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
         """The map of a whole run from poses (N, 3) in F0 (rows with NaN are skipped) and ranges
-        (N, S), replacing the grid's contents: ``integrate``, then with ``cfg.rebuild ==
-        "attributed"`` the second pass over the same readings, each echo's hit given to the arc
-        cells in proportion to the first pass's occupancy (module docstring)."""
-        self.logodds[:] = 0.0
-        self.integrate(poses, ranges)
-        if self.cfg.rebuild == "plain":
-            return self
-        prior = self.probability().reshape(-1)
-        self.logodds[:] = 0.0
+        (N, S), replacing the grid's contents: the cells and increments of ``integrate`` in
+        one compiled pass, then with ``cfg.rebuild == "attributed"`` the second pass over the
+        same readings, each echo's hit given to the arc cells in proportion to the first
+        pass's occupancy (module docstring)."""
         poses, ranges = np.asarray(poses, dtype=float), np.asarray(ranges, dtype=float)
         ok = np.all(np.isfinite(poses), axis=1)
+        poses, ranges = np.ascontiguousarray(poses[ok]), np.ascontiguousarray(ranges[ok])
         cfg = self.cfg
-        _attributed_pass(
-            self.logodds.reshape(-1),
-            prior,
-            np.ascontiguousarray(poses[ok]),
-            np.ascontiguousarray(ranges[ok]),
+        common = (
             self.sonar_xy,
             self.sonar_yaw,
             self.origin,
@@ -227,14 +219,25 @@ class OccupancyGrid:
             self._cos_half,
             self.height,
             self.width,
-            cfg.attributed_free_gap_m,
-            logit(cfg.attributed_p_hit),
-            cfg.attributed_gamma,
-            logit(cfg.attributed_p_free),
             self.clear_range if cfg.clear_on_inf else -1.0,
             cfg.clamp_min,
             cfg.clamp_max,
         )
+        self.logodds[:] = 0.0
+        none = np.zeros(0)
+        _rebuild_pass(
+            self.logodds.reshape(-1), none, poses, ranges, *common,
+            0.0, self.l_hit, self.l_edge, self.half, 0.0, self.l_free,
+        )  # fmt: skip
+        if cfg.rebuild == "plain":
+            return self
+        prior = self.probability().reshape(-1)
+        self.logodds[:] = 0.0
+        _rebuild_pass(
+            self.logodds.reshape(-1), prior, poses, ranges, *common,
+            cfg.attributed_free_gap_m, logit(cfg.attributed_p_hit), 0.0, 0.0,
+            cfg.attributed_gamma, logit(cfg.attributed_p_free),
+        )  # fmt: skip
         return self
 
     # ---------------------------------------------------------------------------------------
@@ -338,15 +341,18 @@ def _fuse(grid, flat, value, lo, hi):
 
 
 @numba.njit(cache=True, nogil=True)
-def _attributed_pass(
+def _rebuild_pass(
     grid, prior, poses, ranges, sonar_xy, sonar_yaw, origin, res, box, half_t, cos_half,
-    height, width, gap, l_peak, gamma, l_free, clear_range, lo, hi,
+    height, width, clear_range, lo, hi, gap, l_hit, l_edge, half, gamma, l_free,
 ):  # fmt: skip
-    """The second pass of ``OccupancyGrid.rebuild`` over all readings: the cone cells of each
-    reading (``_cone_cells`` with the free gap), each arc cell c of sonar i incremented by
-    ``l_peak * (prior[c] / max over i's arc of prior) ** gamma``, the free cells by ``l_free``;
-    a reading's increments are added, then its cells clamped, as in ``_fuse``. ``inf``
+    """One pass of ``OccupancyGrid.rebuild`` over all readings: the cone cells of each
+    reading (``_cone_cells``, the free cone stopping ``gap`` short of the arc) and their
+    increments, added in order and then clamped, reading by reading, as ``update`` does.
+    Without a ``prior`` (empty) an arc cell gets ``update``'s arc profile, ``l_hit (1 -
+    (phi/half)^2)`` but at least ``l_edge``; with one, an arc cell c of sonar i gets ``l_hit
+    (prior[c] / max over i's arc of prior) ** gamma``. Free cells get ``l_free``; ``inf``
     readings clear up to ``clear_range`` when it is positive."""
+    attributed = prior.shape[0] > 0
     n_s = sonar_xy.shape[0]
     sxy = np.empty((n_s, 2))
     u = np.empty((n_s, 2))
@@ -361,8 +367,9 @@ def _attributed_pass(
             echo = math.isfinite(r)
             if not echo and not (clear_range > 0.0 and r == math.inf):
                 continue
-            sxy[m, 0] = poses[k, 0] + c * sonar_xy[i, 0] - s * sonar_xy[i, 1]
-            sxy[m, 1] = poses[k, 1] + s * sonar_xy[i, 0] + c * sonar_xy[i, 1]
+            # The sensor in F0, the same sums as ``inverse_model``'s.
+            sxy[m, 0] = (sonar_xy[i, 0] * c + sonar_xy[i, 1] * -s) + poses[k, 0]
+            sxy[m, 1] = (sonar_xy[i, 0] * s + sonar_xy[i, 1] * c) + poses[k, 1]
             yaw = sonar_yaw[i] + poses[k, 2]
             u[m, 0], u[m, 1] = math.cos(yaw), math.sin(yaw)
             z[m] = r if echo else clear_range
@@ -370,19 +377,24 @@ def _attributed_pass(
             m += 1
         if m == 0:
             continue
-        flat, _, occ, sonar = _cone_cells(
+        flat, cos_phi, occ, sonar = _cone_cells(
             sxy[:m], u[:m], z[:m], hit[:m], origin, res, box, half_t, cos_half, height, width,
             gap,
         )  # fmt: skip
-        arc_max[:m] = 0.0
+        if attributed:
+            arc_max[:m] = 0.0
+            for j in range(flat.shape[0]):
+                if occ[j] and prior[flat[j]] > arc_max[sonar[j]]:
+                    arc_max[sonar[j]] = prior[flat[j]]
         for j in range(flat.shape[0]):
-            if occ[j] and prior[flat[j]] > arc_max[sonar[j]]:
-                arc_max[sonar[j]] = prior[flat[j]]
-        for j in range(flat.shape[0]):
-            if occ[j]:
-                grid[flat[j]] += l_peak * (prior[flat[j]] / arc_max[sonar[j]]) ** gamma
+            if not occ[j]:
+                value = l_free
+            elif attributed:
+                value = l_hit * (prior[flat[j]] / arc_max[sonar[j]]) ** gamma
             else:
-                grid[flat[j]] += l_free
+                phi = math.acos(min(max(cos_phi[j], -1.0), 1.0))
+                value = max(l_hit * (1.0 - (phi / half) ** 2), l_edge)
+            grid[flat[j]] += np.float32(value)  # float32 increments, as ``update`` adds
         for j in range(flat.shape[0]):
             grid[flat[j]] = min(max(grid[flat[j]], lo), hi)
 

@@ -78,12 +78,36 @@ def _vote_kernel(sensor_xy, sensor_yaw, ranges, offsets, phi_step_deg, rho_step,
 
 
 @numba.njit(cache=True, nogil=True)
-def _retire(acc, flat, idx):
-    """Take the votes of the returns ``idx`` out of the accumulator (flat view)."""
-    for k in idx:
-        for m in range(flat.shape[1]):
-            if flat[k, m] >= 0:
-                acc[flat[k, m]] -= 1
+def _take_support(acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, cos_cone, support):
+    """The active returns that support the line (n, rho_pk), in index order, and the side each
+    sees it from (+1: along n, -1: the flipped normal); their votes are taken out of the
+    accumulator (flat view) and they are made inactive, so the next peak is another wall.
+
+    A return supports the line if the line's normal, pointing from the sonar to the wall, lies
+    in its cone and its tangent line is the peak's. That normal is n, or -n when the base
+    origin lies beyond the wall (then the vote was flipped)."""
+    n = ranges.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    side = np.empty(n)
+    m = 0
+    for k in range(n):
+        if not active[k]:
+            continue
+        sn = sensor_xy[k, 0] * nx + sensor_xy[k, 1] * ny
+        cos_off = beam[k, 0] * nx + beam[k, 1] * ny  # cosine of the beam's angle to n
+        if cos_off >= cos_cone and abs(sn + ranges[k] - rho_pk) < support:
+            side[m] = 1.0
+        elif cos_off <= -cos_cone and abs(sn - ranges[k] - rho_pk) < support:
+            side[m] = -1.0
+        else:
+            continue
+        idx[m] = k
+        m += 1
+        active[k] = False
+        for j in range(flat.shape[1]):
+            if flat[k, j] >= 0:
+                acc[flat[k, j]] -= 1
+    return idx[:m], side[:m]
 
 
 def _peak(acc: np.ndarray) -> tuple[int, int, float]:
@@ -127,26 +151,18 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
         phi_pk = -math.pi + (pi + 0.5) * step
         rho_pk = (pj + 0.5) * hough.rho_step_m
         n = np.array([math.cos(phi_pk), math.sin(phi_pk)])
-        # A return supports the line if the line's normal, pointing from the sonar to the
-        # wall, lies in its cone and its tangent line is the peak's. That normal is n, or -n
-        # when the base origin lies beyond the wall (then the vote was flipped).
-        sn = bp.sensor_xy @ n
-        cos_off = beam @ n  # cosine of the angle between the beam and n
-        fwd = (cos_off >= cos_cone) & (np.abs(sn + bp.ranges - rho_pk) < hough.support_m)
-        bwd = (cos_off <= -cos_cone) & (np.abs(sn - bp.ranges - rho_pk) < hough.support_m)
-        idx = np.nonzero(active & (fwd | bwd))[0]
+        idx, side = _take_support(
+            acc.reshape(-1), flat, bp.sensor_xy, beam, bp.ranges, active,
+            n[0], n[1], rho_pk, cos_cone, hough.support_m,
+        )  # fmt: skip
         if len(idx) == 0:
             # Only smoothing made this a peak: clear its neighbourhood and look again.
             acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
             continue
-        # Retire these returns' votes, so the next peak is another wall.
-        _retire(acc.reshape(-1), flat, idx)
-        active[idx] = False
-        side = np.where(fwd[idx], 1.0, -1.0)[:, None]
-        pts = bp.sensor_xy[idx] + side * bp.ranges[idx, None] * n
+        pts = bp.sensor_xy[idx] + (side * bp.ranges[idx])[:, None] * n
         along = pts @ np.array([-n[1], n[0]])
         run = _largest_run(along, seg.max_gap_m)
-        idx, pts, side = idx[run], pts[run], side[run]
+        idx, pts = idx[run], pts[run]
         if len(idx) < seg.min_points:
             continue
         cov = (hough.sigma_range_m**2 * n[:, None] * n[None, :])[None] + (

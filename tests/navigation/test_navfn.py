@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,52 @@ def test_replanning_with_changed_inputs_changes_the_field():
     fresh = NavigationFunction((0.0, 4.0, 0.0, 4.0), 0.1)
     fresh.plan(wall, np.array([0.5, 3.5]), robot)
     np.testing.assert_array_equal(nf.cost, fresh.cost)
+
+
+def _scipy_field(nf: NavigationFunction, blocked, goal_rc, cell_cost):
+    """The field as scipy's sparse Dijkstra gives it, on the graph written out edge by edge."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    rows, cols = nf.shape
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    src, dst, length = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        r = np.arange(max(0, -dr), rows - max(0, dr))
+        c = np.arange(max(0, -dc), cols - max(0, dc))
+        a, b = idx[np.ix_(r, c)].ravel(), idx[np.ix_(r + dr, c + dc)].ravel()
+        src += [a, b]
+        dst += [b, a]
+        length += [np.full(a.size, nf.cell * math.hypot(dr, dc))] * 2
+    src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
+    flat = blocked.ravel()
+    weight = length * np.where(flat[src] | flat[dst], 1e6, 1.0)
+    if cell_cost is not None:
+        cc = cell_cost.ravel()
+        weight = weight * (0.5 * (cc[src] + cc[dst]))
+    graph = csr_matrix((weight, (src, dst)), shape=(rows * cols, rows * cols))
+    return dijkstra(graph, directed=True, indices=goal_rc[0] * cols + goal_rc[1]).reshape(
+        rows, cols
+    )
+
+
+def test_the_compiled_dijkstra_is_scipys_bit_for_bit():
+    # Random obstacles (some cut the room in two: the far side is reached only through
+    # blocked cells) and coastal costs; the field is the sparse-graph Dijkstra's exactly.
+    rng = np.random.default_rng(2)
+    nf = NavigationFunction((0.0, 6.0, 0.0, 4.0), 0.1)
+    walls = np.array([[[0.5, 0.5], [5.5, 0.5]], [[3.0, 0.5], [3.0, 3.5]]])
+    for trial in range(6):
+        blocked = rng.random(nf.shape) < 0.25
+        if trial == 0:
+            blocked[:, 30] = True  # a wall across
+        cost = None if trial % 2 else coastal_cost(nf, walls, 1.0, rng.uniform(0.5, 5.0))
+        goal = np.array([rng.uniform(0.2, 5.8), rng.uniform(0.2, 3.8)])
+        nf.plan(blocked, goal, np.array([3.0, 2.0]), cost)
+        freed = blocked.copy()
+        for xy in (goal, np.array([3.0, 2.0])):
+            r, c = nf.cell_of(xy)
+            freed[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2] = False
+        want = _scipy_field(nf, freed, nf.cell_of(goal), cost)
+        assert np.array_equal(nf.cost, want)
+        assert np.isfinite(nf.cost).all()

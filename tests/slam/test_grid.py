@@ -213,10 +213,10 @@ def test_the_compiled_inverse_model_is_the_numpy_one_exactly(robot):
 
 def _attributed(g: OccupancyGrid, prior: np.ndarray, pose, ranges) -> None:
     """The second pass of ``rebuild`` for one reading, with a given prior."""
-    from slam.grid import _attributed_pass
+    from slam.grid import _rebuild_pass
 
     cfg = g.cfg
-    _attributed_pass(
+    _rebuild_pass(
         g.logodds.reshape(-1),
         prior.reshape(-1).astype(float),
         np.atleast_2d(np.asarray(pose, dtype=float)),
@@ -230,13 +230,15 @@ def _attributed(g: OccupancyGrid, prior: np.ndarray, pose, ranges) -> None:
         g._cos_half,
         g.height,
         g.width,
-        cfg.attributed_free_gap_m,
-        logit(cfg.attributed_p_hit),
-        cfg.attributed_gamma,
-        logit(cfg.attributed_p_free),
         -1.0,
         cfg.clamp_min,
         cfg.clamp_max,
+        cfg.attributed_free_gap_m,
+        logit(cfg.attributed_p_hit),
+        0.0,
+        0.0,
+        cfg.attributed_gamma,
+        logit(cfg.attributed_p_free),
     )
 
 
@@ -300,3 +302,38 @@ def test_a_rebuilt_map_puts_a_post_where_the_arcs_agree():
     once = g.logodds.copy()
     g.rebuild(poses, ranges)
     np.testing.assert_array_equal(g.logodds, once)
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [{}, {"p_hit": 0.7, "p_hit_edge": 0.55}, {"clear_on_inf": True, "p_hit": 0.9}],
+    ids=["default", "arc profile", "clearing"],
+)
+def test_a_plain_rebuild_is_the_online_grid_exactly(robot, cfg):
+    # The compiled whole-run pass against reading-by-reading updates: the P3-DX ring at random
+    # poses (some NaN, some off the grid), echoes, no-echo and NaN readings, clamping.
+    rng = np.random.default_rng(4)
+    n = 300
+    poses = np.column_stack(
+        [rng.uniform(-0.5, 3.5, n), rng.uniform(-0.5, 2.5, n), rng.uniform(-4, 4, n)]
+    )
+    poses[::50] = np.nan
+    poses[1::10] = [1.5, 1.0, 0.3]  # read again and again: clamped
+    ranges = rng.uniform(0.05, 1.0, (n, 16))
+    ranges[rng.random((n, 16)) < 0.3] = np.inf
+    ranges[rng.random((n, 16)) < 0.05] = np.nan
+    ranges[1::10] = 0.6
+
+    def grid(**extra):
+        c = GridConfig(margin_m=0.0, **cfg, **extra)
+        return OccupancyGrid(
+            (0.0, 3.0, 0.0, 2.0), c, robot.sonar_xy, robot.sonar_yaw, math.radians(15.0), 1.0
+        )
+
+    online = grid().integrate(poses, ranges)
+    rebuilt = grid(rebuild="plain").rebuild(poses, ranges)
+    assert np.array_equal(rebuilt.logodds, online.logodds)
+    assert (online.logodds == online.cfg.clamp_min).any()
+    # The attributing rebuild touches only cells the plain one touched.
+    attributed = grid().rebuild(poses, ranges)
+    assert set(np.flatnonzero(attributed.logodds)) <= set(np.flatnonzero(online.logodds))

@@ -9,7 +9,7 @@ import numpy as np
 from sim import geometry as geo
 from sim.simulator import DriveConfig, SimConfig, Simulator
 from sim.sonar import SonarConfig
-from slam.hough import HoughConfig, _vote_kernel, hough_lines
+from slam.hough import HoughConfig, _take_support, _vote_kernel, hough_lines
 from slam.lines import line_in_frame
 from slam.odometry import Odometry, OdometryConfig
 from slam.scan import ScanBuffer, ScanConfig
@@ -108,3 +108,40 @@ def test_the_compiled_vote_is_the_numpy_vote_exactly(advrob, robot):
     got = _vote_kernel(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, 1.0, 0.01, 360, 600)
     want = _votes_numpy(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, HoughConfig())
     assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+
+
+def test_a_peaks_support_is_the_numpy_selection_exactly(advrob, robot):
+    # The compiled selection against the array formulation it replaced: the supporting
+    # returns (both sides of the origin), their votes retired, the rest left active.
+    bp, _ = _drive_along_partition(advrob, robot, 0)
+    cfg = HoughConfig()
+    half, step = math.radians(cfg.cone_half_angle_deg), math.radians(cfg.phi_step_deg)
+    offsets = np.arange(-half, half + 1e-9, step)
+    beam = np.column_stack([np.cos(bp.sensor_yaw), np.sin(bp.sensor_yaw)])
+    cos_cone = math.cos(half + step)
+    rng = np.random.default_rng(3)
+    flipped = 0
+    for _ in range(40):
+        flat, acc = _vote_kernel(
+            bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, 1.0, 0.01, 360, 600
+        )
+        active = rng.random(len(bp.ranges)) < 0.8
+        i, j = np.unravel_index(rng.choice(np.flatnonzero(acc > 2)), acc.shape)
+        n = np.array([math.cos(-math.pi + (i + 0.5) * step), math.sin(-math.pi + (i + 0.5) * step)])
+        rho = (j + 0.5) * cfg.rho_step_m
+        sn, cos_off = bp.sensor_xy @ n, beam @ n
+        fwd = (cos_off >= cos_cone) & (np.abs(sn + bp.ranges - rho) < cfg.support_m)
+        bwd = (cos_off <= -cos_cone) & (np.abs(sn - bp.ranges - rho) < cfg.support_m)
+        want = np.nonzero(active & (fwd | bwd))[0]
+        want_acc = acc.copy().reshape(-1)
+        np.subtract.at(want_acc, flat[want][flat[want] >= 0], 1)
+        want_active = active.copy()
+        want_active[want] = False
+        idx, side = _take_support(
+            acc.reshape(-1), flat, bp.sensor_xy, beam, bp.ranges, active,
+            n[0], n[1], rho, cos_cone, cfg.support_m,
+        )  # fmt: skip
+        assert np.array_equal(idx, want) and np.array_equal(side, np.where(fwd[want], 1.0, -1.0))
+        assert np.array_equal(acc.reshape(-1), want_acc) and np.array_equal(active, want_active)
+        flipped += int(bwd[want].sum())
+    assert flipped > 0
