@@ -361,13 +361,15 @@ def run(
     )
     n_keys_logged = 0
 
+    # Every row up to the last step is written (the EKF's NaN until F0 is known); np.zeros
+    # leaves the pages of the steps a shorter run never takes untouched.
     t = np.zeros(n_max + 1)
     truth = np.zeros((n_max + 1, 3))
     odom = np.zeros((n_max + 1, 3))
-    ekf = np.full((n_max + 1, 3), np.nan)
-    ekf_cov = np.full((n_max + 1, 3, 3), np.nan)
+    ekf = np.zeros((n_max + 1, 3))
+    ekf_cov = np.zeros((n_max + 1, 3, 3))
     cmds = np.zeros((n_max + 1, 2))
-    ranges = np.full((n_max + 1, cfg.robot.n_sonars), np.nan)
+    ranges = np.zeros((n_max + 1, cfg.robot.n_sonars))
     nis: list[float] = []
     door_fixes = {"fused": 0, "relocalised": 0}
     f0_found_t, f0_est_world = math.nan, None
@@ -449,9 +451,11 @@ def run(
                 except RuntimeError as e:  # gtsam: e.g. an indeterminant system
                     graph, graph_error = None, _graph_failed(e, frame.t, logger)
         elif est.settling:  # F0's corner is being measured standing still
+            ekf[k], ekf_cov[k] = np.nan, np.nan
             command = NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "settle")
             done = False
         else:
+            ekf[k], ekf_cov[k] = np.nan, np.nan
             command = bootstrap.update(est.odom_pose, sonar, frame.t)
             done = False
             if bootstrap.done:
