@@ -142,6 +142,9 @@ def _dotted(data: dict, schema: dict, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+_CALIBRATION_KEYS = ("radius_scale_left", "radius_scale_right", "track_scale")
+
+
 def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> RunConfig:
     """Defaults, then the YAML file (if any), then ``overrides`` (e.g. from the command line).
 
@@ -157,7 +160,16 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
         source = str(path)
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
     base = RunConfig().model_dump(mode="json")
-    return parse_config(apply_dotted(base, _dotted(data, base), source), source)
+    given = _dotted(data, base)
+    merged = apply_dotted(base, given, source)
+    if merged.get("backend") == "coppeliasim":
+        # The default odometry calibration is the built-in simulator's drive; another robot
+        # starts from its nominal wheels and track unless the file calibrates it.
+        odometry = merged["localisation"]["odometry"]
+        for key in _CALIBRATION_KEYS:
+            if f"localisation.odometry.{key}" not in given:
+                odometry[key] = 1.0
+    return parse_config(merged, source)
 
 
 def dump_config(cfg: RunConfig) -> str:

@@ -129,7 +129,7 @@ class LineEKF:
         self.kf = ExtendedKalmanFilter(dim_x=3, dim_z=2)
         self.kf.x = np.asarray(pose, dtype=float).reshape(3, 1).copy()
         self.kf.P = np.asarray(cov, dtype=float).copy()
-        self.track = robot.track_m
+        self.track = odometry.track_m(robot)
         self.offset = robot.axle_offset_m
         self.odometry = odometry
         self.gate = gate

@@ -224,9 +224,9 @@ class OccupancyGrid:
             cfg.clamp_max,
         )
         self.logodds[:] = 0.0
-        none = np.zeros(0)
+        no_prior = np.zeros(0)
         _rebuild_pass(
-            self.logodds.reshape(-1), none, poses, ranges, *common,
+            self.logodds.reshape(-1), no_prior, poses, ranges, *common,
             0.0, self.l_hit, self.l_edge, self.half, 0.0, self.l_free,
         )  # fmt: skip
         if cfg.rebuild == "plain":

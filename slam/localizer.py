@@ -60,8 +60,18 @@ class LocalizerConfig(StrictModel):
     # The default drive's slip alone is 2.5e-5 m^2/m per wheel; its systematic wheel-radius and
     # track errors add to it. Of 2.5e-5, 4e-5 and 1e-4 (tour, 20 seeds), 4e-5 gave the lowest
     # median ATE and F0 error; 5e-5 then kept them (seeds 0-39) and brought the mean NEES of
-    # the runs from 4.76 to 4.15 (6e-5: a worse ATE).
-    odometry: OdometryConfig = OdometryConfig(k_r_m=5e-5, k_l_m=5e-5)
+    # the runs from 4.76 to 4.15 (6e-5: a worse ATE; with the calibration below too).
+    # The radius and track factors are the built-in simulator's default drive calibrated by
+    # ``python -m slam.calibrate`` (seed 0, 30 runs of each kind; the drive's true factors are
+    # 1.001, 0.999 and 1.005). A run on CoppeliaSim takes the nominal 1.0 unless its
+    # configuration gives its own (``slam.config.load_config``).
+    odometry: OdometryConfig = OdometryConfig(
+        k_r_m=5e-5,
+        k_l_m=5e-5,
+        radius_scale_left=1.000501,
+        radius_scale_right=0.998391,
+        track_scale=1.004826,
+    )
     scan: ScanConfig = ScanConfig()
     hough: HoughConfig = HoughConfig(sigma_range_m=0.01)
     segment: SegmentConfig = SegmentConfig(min_points=15, min_length_m=0.3)

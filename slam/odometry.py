@@ -8,6 +8,8 @@ distances rolled by the wheels and b the track:
     x' = x + Delta s cos(phi),  y' = y + Delta s sin(phi),  theta' = theta + Delta theta
 
 The wheel errors are independent with variances k_r |Delta s_r| and k_l |Delta s_l| [m^2].
+The wheel radii and the track are the robot's nominal ones times calibration factors
+(``OdometryConfig``; 1 by default, measured by ``python -m slam.calibrate``).
 The motion is integrated at the axle centre; the pose reported (and estimated) is the robot's
 reference point, ``axle_offset_m`` behind it, so the increment is mapped between the two.
 """
@@ -25,10 +27,20 @@ from sim.strict import StrictModel
 
 
 class OdometryConfig(StrictModel):
-    """Noise model of the encoders (variance per metre rolled, per wheel)."""
+    """Noise model of the encoders (variance per metre rolled, per wheel) and the calibration of
+    the wheel radii and the track against the robot's nominal values."""
 
     k_r_m: float = Field(1e-4, gt=0, description="right wheel variance per metre [m^2/m]")
     k_l_m: float = Field(1e-4, gt=0, description="left wheel variance per metre [m^2/m]")
+    radius_scale_left: float = Field(
+        1.0, gt=0.9, lt=1.1, description="calibrated left wheel radius / nominal"
+    )
+    radius_scale_right: float = Field(1.0, gt=0.9, lt=1.1)
+    track_scale: float = Field(1.0, gt=0.9, lt=1.1, description="calibrated track / nominal")
+
+    def track_m(self, robot: RobotSpec) -> float:
+        """The calibrated track [m]."""
+        return robot.track_m * self.track_scale
 
 
 class Odometry:
@@ -37,8 +49,9 @@ class Odometry:
     def __init__(
         self, robot: RobotSpec, cfg: OdometryConfig, pose: np.ndarray, cov: np.ndarray | None = None
     ):
-        self.r = robot.wheel_radius_m
-        self.b = robot.track_m
+        self.r_left = robot.wheel_radius_m * cfg.radius_scale_left
+        self.r_right = robot.wheel_radius_m * cfg.radius_scale_right
+        self.b = cfg.track_m(robot)
         self.d = robot.axle_offset_m
         self.cfg = cfg
         self.pose = np.asarray(pose, dtype=float).copy()
@@ -51,9 +64,9 @@ class Odometry:
         if self._last is None:
             self._last = wheel_angles.copy()
             return 0.0, 0.0
-        d = (wheel_angles - self._last) * self.r
+        d = wheel_angles - self._last
         self._last = wheel_angles.copy()
-        return float(d[1]), float(d[0])
+        return float(d[1] * self.r_right), float(d[0] * self.r_left)
 
     def step(
         self, pose: np.ndarray, ds_r: float, ds_l: float

@@ -239,7 +239,7 @@ class PoseGraph:
 
     def __init__(self, cfg: GraphConfig, robot, odometry: OdometryConfig):
         self.cfg = cfg
-        self.track, self.offset = robot.track_m, robot.axle_offset_m
+        self.track, self.offset = odometry.track_m(robot), robot.axle_offset_m
         self.odometry = odometry
         self.graph = gtsam.NonlinearFactorGraph()  # every factor, for the batch at the end
         self.base = gtsam.NonlinearFactorGraph()  # all but the re-associated line factors

@@ -46,3 +46,19 @@ def test_a_dumped_config_loads_back_the_same(tmp_path):
     path = tmp_path / "dump.yaml"
     path.write_text(dump_config(cfg))
     assert load_config(path) == cfg
+
+
+def test_the_odometry_calibration_is_the_builtin_drives_unless_another_robot_runs(tmp_path):
+    default = load_config(None).localisation.odometry
+    assert (default.radius_scale_left, default.radius_scale_right, default.track_scale) == (
+        1.000501,
+        0.998391,
+        1.004826,
+    )
+    odo = load_config(None, {"backend": "coppeliasim"}).localisation.odometry
+    assert (odo.radius_scale_left, odo.radius_scale_right, odo.track_scale) == (1.0, 1.0, 1.0)
+    assert odo.k_r_m == default.k_r_m  # only the calibration is the robot's own
+    path = tmp_path / "coppelia.yaml"
+    path.write_text("backend: coppeliasim\nlocalisation: {odometry: {track_scale: 1.002}}\n")
+    odo = load_config(path).localisation.odometry
+    assert (odo.radius_scale_left, odo.track_scale) == (1.0, 1.002)
