@@ -1,4 +1,4 @@
-"""Odometry calibration: UMBmark squares and a measured straight run. ``python -m slam.calibrate``.
+"""Odometry calibration: UMBmark squares, straights and spins. ``python -m slam.calibrate``.
 
 Borenstein & Feng's UMBmark (1996): the robot drives a square of side L by its odometry, n
 times clockwise and n times counter-clockwise, and the position where it really ends is
@@ -7,15 +7,18 @@ odometry every run ends where it started. Unequal wheel radii bend each straight
 in both directions, a wrong track over- or under-turns each corner, opposite ways in the two
 directions, so the two directions' mean return errors separate the two. A square says nothing
 about the mean wheel radius (a square drawn 1 % too large still closes), so n straight runs of
-known length are measured too, as the usual scaling calibration does.
+known length are measured too, as the usual scaling calibration does, and n spins of several
+turns on the spot, whose end heading (a protractor's reading) shows the track's error most
+directly.
 
 UMBmark solves its two errors in closed form from the mean return errors; here the three
 factors of ``OdometryConfig`` (left and right wheel radius and the track, against the robot's
-nominal values) are fitted by least squares to every run's measured end position, integrating
-the encoder readings with the odometry model itself. The drive's slip noise scatters the
-runs; more runs narrow the estimate (``--runs``). The result is printed as the YAML a run
-configuration takes, and checked on as many new runs: UMBmark's measure of the systematic
-error, the larger of the two directions' mean return errors, before and after.
+nominal values) are fitted by least squares to every run's measured end pose (position, and
+heading at 1 m per radian), integrating the encoder readings with the odometry model itself.
+The drive's slip noise scatters the runs; more runs narrow the estimate (``--runs``). The
+result is printed as the YAML a run configuration takes, and checked on as many new runs:
+UMBmark's measure of the systematic error, the larger of the two directions' mean return
+errors, before and after.
 """
 
 from __future__ import annotations
@@ -65,8 +68,8 @@ def commands(
 ) -> np.ndarray:
     """Wheel speed requests (N, 2) [rad/s] for a square of side ``side_m`` driven clockwise or
     counter-clockwise (straights at ``speed``, turns on the spot at ``turn`` rad/s, computed
-    with the nominal radius and track) or one straight of that length; then a rest, so the
-    latency's last request is carried out."""
+    with the nominal radius and track), one straight of that length, or ``_SPINS`` turns on
+    the spot; then a rest, so the latency's last request is carried out."""
     r, b = robot.wheel_radius_m, robot.track_m
     n_line = round(side_m / (r * speed * dt))
     n_turn = round(0.5 * math.pi * 0.5 * b / (r * turn * dt))
@@ -132,7 +135,7 @@ def _scaled(base: OdometryConfig, x: np.ndarray) -> OdometryConfig:
 
 def fit(runs: list[Run], robot: RobotSpec, base: OdometryConfig) -> OdometryConfig:
     """The factors whose dead reckoning puts every run's end where it was measured (least
-    squares on the end positions, in metres)."""
+    squares on the end positions [m] and headings [rad] times ``_HEADING_M``)."""
 
     def residuals(x):
         cfg = _scaled(base, x)
