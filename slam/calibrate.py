@@ -31,12 +31,12 @@ import numpy as np
 import yaml
 from scipy.optimize import least_squares
 
-from sim.cli import OneLineParser
+from sim.cli import OneLineParser, fail
 from sim.compiled import CompiledScene, compile_scene
 from sim.robot import RobotSpec
 from sim.scene import parse_scene
 from sim.simulator import SimConfig, Simulator
-from slam.config import RunConfig, load_config
+from slam.config import ConfigError, RunConfig, load_config
 from slam.odometry import OdometryConfig
 
 KINDS = ("cw", "ccw", "straight", "spin")
@@ -188,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--side must be between 0.5 and 8 m")
     if args.seed < 0:
         p.error("--seed must not be negative")
-    cfg = load_config(args.config) if args.config else RunConfig()
+    try:
+        cfg = load_config(args.config) if args.config else RunConfig()
+    except ConfigError as e:
+        return fail(str(e))
     fitted, before, after = calibrate(cfg, args.runs, args.side, args.seed)
     snippet = {
         "localisation": {
@@ -210,7 +213,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         from slam.files import atomic_write_text
 
-        atomic_write_text(Path(args.out), text)
+        try:
+            atomic_write_text(Path(args.out), text)
+        except OSError as e:
+            return fail(f"--out {args.out}: {e.strerror}")
     return 0
 
 

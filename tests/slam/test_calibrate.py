@@ -75,3 +75,17 @@ def test_bad_arguments_get_one_line(args, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "python -m slam.calibrate" in err[0]
+
+
+def test_a_bad_config_or_output_gets_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sim: {drive: {slip_sigma_m_per_sqrt_m: -1}}\n")
+    cases = [
+        ["--config", str(bad)],
+        ["--config", str(tmp_path / "missing.yaml")],
+        ["--runs", "2", "--side", "1.0", "--out", str(tmp_path / "no" / "dir.yaml")],
+    ]
+    for args in cases:
+        assert cal.main(args) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ")
