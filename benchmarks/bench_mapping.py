@@ -39,17 +39,26 @@ def bench_grid() -> None:
     cfg = RunConfig(graph={"enabled": False}, grid={"evaluate": False})
     prepared = pipeline.prepare(cfg)
     result = pipeline.run(cfg, prepared=prepared)
-    best = math.inf
+    best, best_run = math.inf, math.inf
     for _ in range(3):
+        # Reading by reading, as the pipeline updates it each step.
         grid = make_grid(cfg.grid, prepared.scene.f0_extent(), cfg.robot, cfg.sim.sonar)
         t0 = time.perf_counter()
-        grid.integrate(result.truth_f0, result.ranges)
+        for pose, z in zip(result.truth_f0, result.ranges, strict=True):
+            grid.update(pose, z)
         best = min(best, (time.perf_counter() - t0) / len(result.ranges))
+        # A whole run at once, as the maps after a run are built.
+        whole = make_grid(cfg.grid, prepared.scene.f0_extent(), cfg.robot, cfg.sim.sonar)
+        t0 = time.perf_counter()
+        whole.integrate(result.truth_f0, result.ranges)
+        best_run = min(best_run, (time.perf_counter() - t0) / len(result.ranges))
     echoes = float(np.isfinite(result.ranges).sum(axis=1).mean())
     print(
         f"grid: {grid.width} x {grid.height} cells of {100 * grid.resolution:.0f} cm, "
         f"{len(result.ranges)} readings ({echoes:.1f} echoes of 16 on average), best of 3: "
-        f"{1e6 * best:.0f} us per reading, target <= 200 us: {verdict(best <= 200e-6)}"
+        f"{1e6 * best:.0f} us per reading (update), target <= 200 us: "
+        f"{verdict(best <= 200e-6)}; {1e6 * best_run:.0f} us per reading for a whole run "
+        "(integrate)"
     )
 
 

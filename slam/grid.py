@@ -18,7 +18,8 @@ near but seen beyond the 45 deg incidence limit, so ``inf`` does not mean "empty
 Log-odds add up (l += inverse model - l0, with l0 = 0) and are clamped to ``[clamp_min,
 clamp_max]``. The cells of each cone are found in a fixed window around it by a compiled
 (numba) loop, which makes the same cells and increments as numpy array operations over the
-windows did, in the same order, at half the cost; no Python loop runs over cells.
+windows did, in the same order, at half the cost; no Python loop runs over cells, and a whole
+run is fused in one compiled loop.
 
 **Rebuilding a run's map** (``OccupancyGrid.rebuild``, used for the maps written after a run)
 takes a second pass that says where on each arc the echo came from. The sensor returns the
@@ -72,11 +73,13 @@ class GridConfig(StrictModel):
     occupied_thresh: float = Field(0.65, gt=0, lt=1, description="p above this is occupied")
     free_thresh: float = Field(0.196, gt=0, lt=1, description="p below this is free")
     log_every_steps: int = Field(100, ge=1, description="send the grid to the .rrd every N steps")
-    # The second pass of a rebuilt map (module docstring). Tuned on the pose graph's maps of
-    # seeds 0-9 and 20-29 (rebuilt from saved runs; median F1 / chamfer, plain map 0.802 / 5.59
-    # cm): p 0.6 gamma 16 gap 0 gave 0.834 / 4.98 cm, gap 0.05 m 0.836 / 4.87, p_free 0.44 as
-    # well 0.838 / 4.88 with 76 % of the free cells below free_thresh (74 % plain); gamma 8
-    # 0.833 / 4.95; a weaker free cone (p_free 0.475) 0.857 / 4.44 cm but only 54 % free.
+    # The second pass of a rebuilt map (module docstring). Tuned on the pose graph's maps
+    # rebuilt from saved runs (median F1 / chamfer). Seeds 0-9 (plain map 0.802 / 5.56 cm):
+    # p 0.62 gamma 16 gap 0 gave 0.834 / 4.98 cm, gap 0.05 m 0.836 / 4.87, a weaker free cone
+    # (p_free 0.49) 0.857 / 4.44 cm but only 54 % of the free cells below free_thresh. Seeds
+    # 0-9 and 20-29 (plain 0.802 / 5.59 cm): p 0.61, gamma 16, gap 0.05 m, p_free 0.44 gave
+    # 0.838 / 4.86 with 76 % free (74 % plain); gamma 8 0.832 / 4.99; gamma 4 (p 0.58) 0.817 /
+    # 5.18.
     rebuild: Literal["attributed", "plain"] = Field(
         "attributed",
         description="maps rebuilt after a run: with the second, attributing pass or one pass",
@@ -153,38 +156,28 @@ class OccupancyGrid:
         return self.origin[0] + (cols + 0.5) * res, self.origin[1] + (rows + 0.5) * res
 
     # ---------------------------------------------------------------------------------------
+    def _args(self, prior: np.ndarray, gap: float, l_hit: float, l_edge: float, gamma: float,
+              l_free: float) -> tuple:  # fmt: skip
+        """The arguments of ``_reading`` after the pose and the ranges."""
+        cfg = self.cfg
+        return (
+            self.sonar_xy, self.sonar_yaw, self.origin, self.resolution, self._box,
+            0.5 * cfg.thickness_m, self._cos_half, self.height, self.width,
+            self.clear_range if cfg.clear_on_inf else -1.0,
+            prior, gap, l_hit, l_edge, self.half, gamma, l_free,
+        )  # fmt: skip
+
+    def _plain(self) -> tuple:
+        """``_reading``'s arguments for the inverse model (no prior)."""
+        return self._args(np.zeros(0), 0.0, self.l_hit, self.l_edge, 0.0, self.l_free)
+
     def inverse_model(self, pose: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The log-odds change of one reading of all sonars at ``pose`` (F0): flat cell
         indices into ``logodds`` and their increments (a cell may appear once per sonar)."""
-        ranges = np.asarray(ranges, dtype=float)
-        echo = np.isfinite(ranges)
-        use = echo | (self.cfg.clear_on_inf & ~np.isnan(ranges))
-        if not use.any() or not np.all(np.isfinite(pose)):
+        pose = np.asarray(pose, dtype=float)
+        if not np.all(np.isfinite(pose)):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32)
-        z = np.where(echo, ranges, self.clear_range)[use]
-        # Sensor positions and beam directions in F0.
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        sxy = self.sonar_xy[use] @ np.array([[c, s], [-s, c]]) + pose[:2]
-        yaw = self.sonar_yaw[use] + pose[2]
-        u = np.column_stack([np.cos(yaw), np.sin(yaw)])
-        flat, cos_phi, occ, _ = _cone_cells(
-            sxy,
-            u,
-            z,
-            echo[use],
-            self.origin,
-            self.resolution,
-            self._box,
-            0.5 * self.cfg.thickness_m,
-            self._cos_half,
-            self.height,
-            self.width,
-        )
-        # The hit's arc profile 1 - (phi / h)^2, never below the edge value.
-        phi = np.arccos(np.clip(cos_phi[occ], -1.0, 1.0))
-        value = np.full(len(flat), self.l_free, dtype=np.float32)
-        value[occ] = np.maximum(self.l_hit * (1.0 - (phi / self.half) ** 2), self.l_edge)
-        return flat, value
+        return _reading(pose, np.asarray(ranges, dtype=float), *self._plain())
 
     def update(self, pose: np.ndarray, ranges: np.ndarray) -> None:
         """Fuse one reading of all sonars taken at ``pose`` (F0)."""
@@ -194,51 +187,45 @@ class OccupancyGrid:
         _fuse(self.logodds.reshape(-1), flat, value, self.cfg.clamp_min, self.cfg.clamp_max)
 
     def integrate(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
-        """Fuse a whole run: poses (N, 3) in F0 (rows with NaN are skipped) and ranges (N, S)."""
-        for p, z in zip(poses, ranges, strict=True):
-            self.update(p, z)
+        """Fuse a whole run: poses (N, 3) in F0 (rows with NaN are skipped) and ranges (N, S);
+        the same as ``update`` reading by reading, in one compiled loop."""
+        self._pass(poses, ranges, self._plain())
         return self
 
     def rebuild(self, poses: np.ndarray, ranges: np.ndarray) -> OccupancyGrid:
         """The map of a whole run from poses (N, 3) in F0 (rows with NaN are skipped) and ranges
-        (N, S), replacing the grid's contents: the cells and increments of ``integrate`` in
-        one compiled pass, then with ``cfg.rebuild == "attributed"`` the second pass over the
-        same readings, each echo's hit given to the arc cells in proportion to the first
-        pass's occupancy (module docstring)."""
-        poses, ranges = np.asarray(poses, dtype=float), np.asarray(ranges, dtype=float)
-        ok = np.all(np.isfinite(poses), axis=1)
-        poses, ranges = np.ascontiguousarray(poses[ok]), np.ascontiguousarray(ranges[ok])
-        cfg = self.cfg
-        common = (
-            self.sonar_xy,
-            self.sonar_yaw,
-            self.origin,
-            self.resolution,
-            self._box,
-            0.5 * cfg.thickness_m,
-            self._cos_half,
-            self.height,
-            self.width,
-            self.clear_range if cfg.clear_on_inf else -1.0,
-            cfg.clamp_min,
-            cfg.clamp_max,
-        )
+        (N, S), replacing the grid's contents: ``integrate``, then with ``cfg.rebuild ==
+        "attributed"`` the second pass over the same readings, each echo's hit given to the
+        arc cells in proportion to the first pass's occupancy (module docstring)."""
         self.logodds[:] = 0.0
-        no_prior = np.zeros(0)
-        _rebuild_pass(
-            self.logodds.reshape(-1), no_prior, poses, ranges, *common,
-            0.0, self.l_hit, self.l_edge, self.half, 0.0, self.l_free,
-        )  # fmt: skip
-        if cfg.rebuild == "plain":
+        self.integrate(poses, ranges)
+        if self.cfg.rebuild == "plain":
             return self
+        cfg = self.cfg
         prior = self.probability().reshape(-1)
         self.logodds[:] = 0.0
-        _rebuild_pass(
-            self.logodds.reshape(-1), prior, poses, ranges, *common,
-            cfg.attributed_free_gap_m, logit(cfg.attributed_p_hit), 0.0, 0.0,
-            cfg.attributed_gamma, logit(cfg.attributed_p_free),
-        )  # fmt: skip
+        args = self._args(
+            prior,
+            cfg.attributed_free_gap_m,
+            logit(cfg.attributed_p_hit),
+            0.0,
+            cfg.attributed_gamma,
+            logit(cfg.attributed_p_free),
+        )
+        self._pass(poses, ranges, args)
         return self
+
+    def _pass(self, poses: np.ndarray, ranges: np.ndarray, args: tuple) -> None:
+        poses, ranges = np.asarray(poses, dtype=float), np.asarray(ranges, dtype=float)
+        ok = np.all(np.isfinite(poses), axis=1)
+        _run_pass(
+            self.logodds.reshape(-1),
+            np.ascontiguousarray(poses[ok]),
+            np.ascontiguousarray(ranges[ok]),
+            self.cfg.clamp_min,
+            self.cfg.clamp_max,
+            *args,
+        )
 
     # ---------------------------------------------------------------------------------------
     def probability(self) -> np.ndarray:
@@ -341,62 +328,63 @@ def _fuse(grid, flat, value, lo, hi):
 
 
 @numba.njit(cache=True, nogil=True)
-def _rebuild_pass(
-    grid, prior, poses, ranges, sonar_xy, sonar_yaw, origin, res, box, half_t, cos_half,
-    height, width, clear_range, lo, hi, gap, l_hit, l_edge, half, gamma, l_free,
+def _reading(
+    pose, ranges, sonar_xy, sonar_yaw, origin, res, box, half_t, cos_half, height, width,
+    clear_range, prior, gap, l_hit, l_edge, half, gamma, l_free,
 ):  # fmt: skip
-    """One pass of ``OccupancyGrid.rebuild`` over all readings: the cone cells of each
-    reading (``_cone_cells``, the free cone stopping ``gap`` short of the arc) and their
-    increments, added in order and then clamped, reading by reading, as ``update`` does.
-    Without a ``prior`` (empty) an arc cell gets ``update``'s arc profile, ``l_hit (1 -
-    (phi/half)^2)`` but at least ``l_edge``; with one, an arc cell c of sonar i gets ``l_hit
-    (prior[c] / max over i's arc of prior) ** gamma``. Free cells get ``l_free``; ``inf``
-    readings clear up to ``clear_range`` when it is positive."""
-    attributed = prior.shape[0] > 0
+    """One reading's cells (``_cone_cells``, the free cone stopping ``gap`` short of the arc)
+    and their float32 increments. Without a ``prior`` (empty) an arc cell gets the inverse
+    model's arc profile, ``l_hit (1 - (phi/half)^2)`` but at least ``l_edge``; with one, an arc
+    cell c of sonar i gets ``l_hit (prior[c] / max over i's arc of prior) ** gamma`` (the
+    second pass of ``OccupancyGrid.rebuild``). Free cells get ``l_free``; ``inf`` readings
+    clear up to ``clear_range`` when it is positive, NaN readings are skipped."""
     n_s = sonar_xy.shape[0]
     sxy = np.empty((n_s, 2))
     u = np.empty((n_s, 2))
     z = np.empty(n_s)
     hit = np.empty(n_s, dtype=np.bool_)
-    arc_max = np.empty(n_s)
-    for k in range(poses.shape[0]):
-        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
-        m = 0
-        for i in range(n_s):
-            r = ranges[k, i]
-            echo = math.isfinite(r)
-            if not echo and not (clear_range > 0.0 and r == math.inf):
-                continue
-            # The sensor in F0, the same sums as ``inverse_model``'s.
-            sxy[m, 0] = (sonar_xy[i, 0] * c + sonar_xy[i, 1] * -s) + poses[k, 0]
-            sxy[m, 1] = (sonar_xy[i, 0] * s + sonar_xy[i, 1] * c) + poses[k, 1]
-            yaw = sonar_yaw[i] + poses[k, 2]
-            u[m, 0], u[m, 1] = math.cos(yaw), math.sin(yaw)
-            z[m] = r if echo else clear_range
-            hit[m] = echo
-            m += 1
-        if m == 0:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    m = 0
+    for i in range(n_s):
+        r = ranges[i]
+        echo = math.isfinite(r)
+        if not echo and not (clear_range > 0.0 and r == math.inf):
             continue
-        flat, cos_phi, occ, sonar = _cone_cells(
-            sxy[:m], u[:m], z[:m], hit[:m], origin, res, box, half_t, cos_half, height, width,
-            gap,
-        )  # fmt: skip
-        if attributed:
-            arc_max[:m] = 0.0
-            for j in range(flat.shape[0]):
-                if occ[j] and prior[flat[j]] > arc_max[sonar[j]]:
-                    arc_max[sonar[j]] = prior[flat[j]]
+        # The sensor and its beam in F0.
+        sxy[m, 0] = (sonar_xy[i, 0] * c + sonar_xy[i, 1] * -s) + pose[0]
+        sxy[m, 1] = (sonar_xy[i, 0] * s + sonar_xy[i, 1] * c) + pose[1]
+        yaw = sonar_yaw[i] + pose[2]
+        u[m, 0], u[m, 1] = math.cos(yaw), math.sin(yaw)
+        z[m] = r if echo else clear_range
+        hit[m] = echo
+        m += 1
+    flat, cos_phi, occ, sonar = _cone_cells(
+        sxy[:m], u[:m], z[:m], hit[:m], origin, res, box, half_t, cos_half, height, width, gap
+    )
+    attributed = prior.shape[0] > 0
+    arc_max = np.zeros(m)
+    if attributed:
         for j in range(flat.shape[0]):
-            if not occ[j]:
-                value = l_free
-            elif attributed:
-                value = l_hit * (prior[flat[j]] / arc_max[sonar[j]]) ** gamma
-            else:
-                phi = math.acos(min(max(cos_phi[j], -1.0), 1.0))
-                value = max(l_hit * (1.0 - (phi / half) ** 2), l_edge)
-            grid[flat[j]] += np.float32(value)  # float32 increments, as ``update`` adds
-        for j in range(flat.shape[0]):
-            grid[flat[j]] = min(max(grid[flat[j]], lo), hi)
+            if occ[j] and prior[flat[j]] > arc_max[sonar[j]]:
+                arc_max[sonar[j]] = prior[flat[j]]
+    value = np.empty(flat.shape[0], dtype=np.float32)
+    for j in range(flat.shape[0]):
+        if not occ[j]:
+            value[j] = l_free
+        elif attributed:
+            value[j] = l_hit * (prior[flat[j]] / arc_max[sonar[j]]) ** gamma
+        else:
+            phi = math.acos(min(max(cos_phi[j], -1.0), 1.0))
+            value[j] = max(l_hit * (1.0 - (phi / half) ** 2), l_edge)
+    return flat, value
+
+
+@numba.njit(cache=True, nogil=True)
+def _run_pass(grid, poses, ranges, lo, hi, *args):
+    """``_reading`` and ``_fuse`` for every reading of a run, in order."""
+    for k in range(poses.shape[0]):
+        flat, value = _reading(poses[k], ranges[k], *args)
+        _fuse(grid, flat, value, lo, hi)
 
 
 def make_grid(cfg: GridConfig, extent, robot, sonar_cfg) -> OccupancyGrid:

@@ -213,33 +213,16 @@ def test_the_compiled_inverse_model_is_the_numpy_one_exactly(robot):
 
 def _attributed(g: OccupancyGrid, prior: np.ndarray, pose, ranges) -> None:
     """The second pass of ``rebuild`` for one reading, with a given prior."""
-    from slam.grid import _rebuild_pass
-
     cfg = g.cfg
-    _rebuild_pass(
-        g.logodds.reshape(-1),
+    args = g._args(
         prior.reshape(-1).astype(float),
-        np.atleast_2d(np.asarray(pose, dtype=float)),
-        np.atleast_2d(np.asarray(ranges, dtype=float)),
-        g.sonar_xy,
-        g.sonar_yaw,
-        g.origin,
-        g.resolution,
-        g._box,
-        0.5 * cfg.thickness_m,
-        g._cos_half,
-        g.height,
-        g.width,
-        -1.0,
-        cfg.clamp_min,
-        cfg.clamp_max,
         cfg.attributed_free_gap_m,
         logit(cfg.attributed_p_hit),
-        0.0,
         0.0,
         cfg.attributed_gamma,
         logit(cfg.attributed_p_free),
     )
+    g._pass(np.atleast_2d(pose), np.atleast_2d(ranges), args)
 
 
 def test_the_attributed_pass_gives_the_hit_to_the_arc_cells_the_prior_believes_in():
@@ -310,8 +293,9 @@ def test_a_rebuilt_map_puts_a_post_where_the_arcs_agree():
     ids=["default", "arc profile", "clearing"],
 )
 def test_a_plain_rebuild_is_the_online_grid_exactly(robot, cfg):
-    # The compiled whole-run pass against reading-by-reading updates: the P3-DX ring at random
-    # poses (some NaN, some off the grid), echoes, no-echo and NaN readings, clamping.
+    # The compiled whole-run pass against the numpy inverse model fused reading by reading:
+    # the P3-DX ring at random poses (some NaN, some off the grid), echoes, no-echo and NaN
+    # readings, clamping.
     rng = np.random.default_rng(4)
     n = 300
     poses = np.column_stack(
@@ -331,6 +315,14 @@ def test_a_plain_rebuild_is_the_online_grid_exactly(robot, cfg):
         )
 
     online = grid().integrate(poses, ranges)
+    want = np.zeros_like(online.logodds)
+    w = want.reshape(-1)
+    for pose, z in zip(poses, ranges, strict=True):
+        if np.all(np.isfinite(pose)):
+            flat, value = _inverse_model_numpy(online, pose, z)
+            np.add.at(w, flat, value)
+            w[flat] = np.clip(w[flat], online.cfg.clamp_min, online.cfg.clamp_max)
+    assert np.array_equal(online.logodds, want)
     rebuilt = grid(rebuild="plain").rebuild(poses, ranges)
     assert np.array_equal(rebuilt.logodds, online.logodds)
     assert (online.logodds == online.cfg.clamp_min).any()
