@@ -406,6 +406,8 @@ def run(
             f0_found_t = frame.t
             f0_est_world = geo.compose(frame.true_pose, est.corner.f0_in_base)
         t[k], truth[k], odom[k], ranges[k] = frame.t, true_f0, est.odom_pose, sonar
+        if not est.f0_known:  # no estimate in F0 yet
+            ekf[k], ekf_cov[k] = np.nan, np.nan
         nis.extend(est.nis)
         if est.f0_known:
             # F0 just found, or lines extracted: the map is new or may have changed.
@@ -451,11 +453,9 @@ def run(
                 except RuntimeError as e:  # gtsam: e.g. an indeterminant system
                     graph, graph_error = None, _graph_failed(e, frame.t, logger)
         elif est.settling:  # F0's corner is being measured standing still
-            ekf[k], ekf_cov[k] = np.nan, np.nan
             command = NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "settle")
             done = False
         else:
-            ekf[k], ekf_cov[k] = np.nan, np.nan
             command = bootstrap.update(est.odom_pose, sonar, frame.t)
             done = False
             if bootstrap.done:
