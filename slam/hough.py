@@ -22,9 +22,8 @@ import numba
 import numpy as np
 from pydantic import Field
 
-from sim.geometry import TWO_PI as _TWO_PI
 from sim.strict import StrictModel
-from slam.lines import fit_line
+from slam.lines import Line, _fit_kernel
 from slam.scan import BufferPoints
 from slam.segment import Segment, SegmentConfig, _largest_run, merge_collinear
 
@@ -39,42 +38,44 @@ class HoughConfig(StrictModel):
 
 
 @numba.njit(cache=True, nogil=True)
-def _vote_kernel(sensor_xy, sensor_yaw, ranges, offsets, phi_step_deg, rho_step, n_phi, n_rho):
+def _vote_kernel(sensor_xy, sensor_yaw, ranges, offsets, phi_step, rho_step, n_phi, n_rho):
     """Each return's votes: the flat accumulator cell (N, P) of every normal angle it votes
     for (-1 beyond ``n_rho``), and the accumulator (n_phi, n_used), whose rho columns stop
-    one past the farthest vote (the peak search scans all of it)."""
+    one past the farthest vote (the peak search scans all of it). Normal angle phi falls in
+    bin floor((phi + pi) / phi_step) modulo n_phi; the normal at yaw + offset is the beam's
+    turned by the offset (no trigonometry per vote)."""
     n, p = ranges.shape[0], offsets.shape[0]
-    ii = np.empty((n, p), dtype=np.int64)
-    jj = np.empty((n, p), dtype=np.int64)
+    cos_off, sin_off = np.cos(offsets), np.sin(offsets)
+    inv_step, half_turn = 1.0 / phi_step, 0.5 * n_phi
+    cells = np.empty((n, p), dtype=np.int64)  # phi bin * n_rho + rho bin, or -1
     j_max = -1
     for k in range(n):
-        sx, sy, yaw, r = sensor_xy[k, 0], sensor_xy[k, 1], sensor_yaw[k], ranges[k]
+        c0, s0 = math.cos(sensor_yaw[k]), math.sin(sensor_yaw[k])
+        sx, sy, r = sensor_xy[k, 0], sensor_xy[k, 1], ranges[k]
+        u0 = (sensor_yaw[k] + math.pi) * inv_step
         for m in range(p):
-            phi = yaw + offsets[m]
-            rho = sx * math.cos(phi) + sy * math.sin(phi) + r
+            c = c0 * cos_off[m] - s0 * sin_off[m]
+            s = s0 * cos_off[m] + c0 * sin_off[m]
+            rho = sx * c + sy * s + r
+            u = u0 + offsets[m] * inv_step
             if rho < 0.0:  # the line's normal points the other way
-                phi = phi + math.pi
-                rho = -rho
-            # Bin of the normal angle counted from -180 deg, modulo a full turn.
-            w = (phi + math.pi) % _TWO_PI
-            if w <= 0.0:
-                w += _TWO_PI
-            deg = (w - math.pi) * (180.0 / math.pi)
-            ii[k, m] = math.floor((deg + 180.0) / phi_step_deg) % n_phi
+                rho, u = -rho, u + half_turn
             j = math.floor(rho / rho_step)
-            jj[k, m] = j
-            if j < n_rho and j > j_max:
-                j_max = j
+            if j >= n_rho:
+                cells[k, m] = -1
+                continue
+            cells[k, m] = (math.floor(u) % n_phi) * n_rho + j
+            j_max = max(j_max, j)
     n_used = j_max + 2 if j_max >= 0 else 1
-    flat = np.full((n, p), -1, dtype=np.int64)
     acc = np.zeros(n_phi * n_used, dtype=np.int64)
     for k in range(n):
         for m in range(p):
-            if jj[k, m] < n_rho:
-                c = ii[k, m] * n_used + jj[k, m]
-                flat[k, m] = c
+            c = cells[k, m]
+            if c >= 0:
+                c = (c // n_rho) * n_used + c % n_rho
+                cells[k, m] = c
                 acc[c] += 1
-    return flat, acc.reshape(n_phi, n_used)
+    return cells, acc.reshape(n_phi, n_used)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -110,13 +111,88 @@ def _take_support(acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, co
     return idx[:m], side[:m]
 
 
-def _peak(acc: np.ndarray) -> tuple[int, int, float]:
-    """The strongest cell and the votes in its 3 x 3 neighbourhood (wrapping in phi): a
-    wall's votes fall into one cell or its neighbours."""
-    i, j = np.unravel_index(int(np.argmax(acc)), acc.shape)
-    n_phi = acc.shape[0]
-    rows = [(i - 1) % n_phi, i, (i + 1) % n_phi]
-    return int(i), int(j), float(acc[rows, max(j - 1, 0) : j + 2].sum())
+@numba.njit(cache=True, nogil=True)
+def _peak(acc):
+    """The strongest cell (the first in row-major order) and the votes in its 3 x 3
+    neighbourhood (wrapping in phi): a wall's votes fall into one cell or its neighbours."""
+    n_phi, n_rho = acc.shape
+    flat = acc.reshape(-1)
+    best = 0
+    for c in range(1, flat.shape[0]):
+        if flat[c] > flat[best]:
+            best = c
+    i, j = best // n_rho, best % n_rho
+    total = 0
+    for di in (-1, 0, 1):
+        row = (i + di) % n_phi
+        for jj in range(max(j - 1, 0), min(j + 2, n_rho)):
+            total += acc[row, jj]
+    return i, j, total
+
+
+@numba.njit(cache=True, nogil=True)
+def _extract(acc, flat, sensor_xy, beam, ranges, drift_var, step, rho_step, cos_cone, support,
+             sigma_range, max_gap, min_points, min_length, max_lines):  # fmt: skip
+    """The peak search: up to ``max_lines`` walls, strongest first. Each peak's supporting
+    returns (``_take_support``) are placed at their tangent points on the peak's line, the
+    longest gap-free run of them is kept and fitted (``fit_line``'s weighted TLS, each point's
+    covariance the range noise across the wall plus its drift). Returns the lines (K, 7:
+    alpha, r, C_aa, C_ar, C_rr, t0, t1), their returns (concatenated, with counts) and every
+    return's tangent point on the wall it went to (zero if none)."""
+    n = ranges.shape[0]
+    active = np.ones(n, dtype=np.bool_)
+    n_active = n
+    tangents = np.zeros((n, 2))
+    lines = np.empty((max_lines, 7))
+    members = np.empty(n, dtype=np.int64)
+    counts = np.empty(max_lines, dtype=np.int64)
+    k_out, m_out = 0, 0
+    flat_acc = acc.reshape(-1)
+    for _ in range(4 * max_lines):
+        if k_out >= max_lines or n_active < min_points:
+            break
+        pi, pj, strength = _peak(acc)
+        if strength < min_points:
+            break
+        phi_pk = -math.pi + (pi + 0.5) * step
+        rho_pk = (pj + 0.5) * rho_step
+        nx, ny = math.cos(phi_pk), math.sin(phi_pk)
+        idx, side = _take_support(
+            flat_acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, cos_cone, support
+        )
+        n_active -= idx.shape[0]
+        if idx.shape[0] == 0:
+            # Only smoothing made this a peak: clear its neighbourhood and look again.
+            acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
+            continue
+        pts = np.empty((idx.shape[0], 2))
+        along = np.empty(idx.shape[0])
+        for m in range(idx.shape[0]):
+            k = idx[m]
+            pts[m, 0] = sensor_xy[k, 0] + side[m] * ranges[k] * nx
+            pts[m, 1] = sensor_xy[k, 1] + side[m] * ranges[k] * ny
+            along[m] = -pts[m, 0] * ny + pts[m, 1] * nx
+        run = _largest_run(along, max_gap)
+        if run.shape[0] < min_points:
+            continue
+        idx, pts = idx[run], pts[run]
+        cov = np.empty((idx.shape[0], 2, 2))
+        s2 = sigma_range * sigma_range
+        for m in range(idx.shape[0]):
+            iso = drift_var[idx[m]] + 1e-6
+            cov[m, 0, 0] = s2 * nx * nx + iso
+            cov[m, 0, 1] = cov[m, 1, 0] = s2 * nx * ny
+            cov[m, 1, 1] = s2 * ny * ny + iso
+        line = _fit_kernel(pts, cov, True)
+        if line[6] - line[5] >= min_length:
+            for c in range(7):
+                lines[k_out, c] = line[c]
+            counts[k_out] = idx.shape[0]
+            members[m_out : m_out + idx.shape[0]] = idx
+            tangents[idx] = pts
+            k_out += 1
+            m_out += idx.shape[0]
+    return lines[:k_out], members[:m_out], counts[:k_out], tangents
 
 
 def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> list[Segment]:
@@ -131,46 +207,24 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
         bp.sensor_yaw,
         bp.ranges,
         offsets,
-        hough.phi_step_deg,
+        step,
         hough.rho_step_m,
         round(360.0 / hough.phi_step_deg),
         round(hough.rho_max_m / hough.rho_step_m),
     )
-    active = np.ones(len(bp.ranges), dtype=bool)
-    tangents = np.zeros((len(bp.ranges), 2))
-    drift_var = bp.drift_var
     beam = np.column_stack([np.cos(bp.sensor_yaw), np.sin(bp.sensor_yaw)])
-    cos_cone = math.cos(half + step)
-    out: list[Segment] = []
-    for _ in range(4 * seg.max_lines):
-        if len(out) >= seg.max_lines or active.sum() < seg.min_points:
-            break
-        pi, pj, strength = _peak(acc)
-        if strength < seg.min_points:
-            break
-        phi_pk = -math.pi + (pi + 0.5) * step
-        rho_pk = (pj + 0.5) * hough.rho_step_m
-        n = np.array([math.cos(phi_pk), math.sin(phi_pk)])
-        idx, side = _take_support(
-            acc.reshape(-1), flat, bp.sensor_xy, beam, bp.ranges, active,
-            n[0], n[1], rho_pk, cos_cone, hough.support_m,
-        )  # fmt: skip
-        if len(idx) == 0:
-            # Only smoothing made this a peak: clear its neighbourhood and look again.
-            acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
-            continue
-        pts = bp.sensor_xy[idx] + (side * bp.ranges[idx])[:, None] * n
-        along = pts @ np.array([-n[1], n[0]])
-        run = _largest_run(along, seg.max_gap_m)
-        idx, pts = idx[run], pts[run]
-        if len(idx) < seg.min_points:
-            continue
-        cov = (hough.sigma_range_m**2 * n[:, None] * n[None, :])[None] + (
-            drift_var[idx, None, None] + 1e-6
-        ) * np.eye(2)[None]
-        line = fit_line(pts, cov)
-        if line.length >= seg.min_length_m:
-            out.append(Segment(line, idx))
-            tangents[idx] = pts
+    lines, members, counts, tangents = _extract(
+        acc, flat, bp.sensor_xy, beam, bp.ranges, bp.drift_var, step, hough.rho_step_m,
+        math.cos(half + step), hough.support_m, hough.sigma_range_m, seg.max_gap_m,
+        seg.min_points, seg.min_length_m, seg.max_lines,
+    )  # fmt: skip
+    if len(lines) == 0:
+        return []
+    out = [
+        Segment(Line(a, r, np.array([[caa, car], [car, crr]]), len(idx), t0, t1), idx)
+        for (a, r, caa, car, crr, t0, t1), idx in zip(
+            lines.tolist(), np.split(members, np.cumsum(counts)[:-1]), strict=True
+        )
+    ]
     # Merging refits on raw points: each return's tangent point on its own wall.
     return merge_collinear(tangents, None, out, seg) if len(out) > 1 else out

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from sim.geometry import wrap_angle
+from sim.geometry import TWO_PI, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -76,50 +76,67 @@ def polar_to_points(
     return pts, cov
 
 
-class _Moments(NamedTuple):
-    """Weighted centroid and second moments of a point set, and the line they give."""
-
-    alpha: float
-    r: float
-    centroid: np.ndarray  # (2,)
-    W: float  # sum of the weights
-    d: np.ndarray  # (N, 2) points minus the centroid
-    sxx: float
-    syy: float
-    sxy: float
-
-
-def _fit_weighted(pts: np.ndarray, w: np.ndarray) -> _Moments:
-    W = float(w.sum())
-    m = (w @ pts) / W
-    d = pts - m
-    wdx = w * d[:, 0]
-    sxx, sxy, syy = float(wdx @ d[:, 0]), float(wdx @ d[:, 1]), float((w * d[:, 1]) @ d[:, 1])
+@numba.njit(cache=True, nogil=True)
+def _moments(pts, w):
+    """Weighted centroid (xm, ym), the weights' sum and the scatter sums S_xx, S_yy, S_xy of
+    points (N, 2), and the line (alpha, r) they give."""
+    W = xm = ym = 0.0
+    for i in range(pts.shape[0]):
+        W += w[i]
+        xm += w[i] * pts[i, 0]
+        ym += w[i] * pts[i, 1]
+    xm, ym = xm / W, ym / W
+    sxx = syy = sxy = 0.0
+    for i in range(pts.shape[0]):
+        dx, dy = pts[i, 0] - xm, pts[i, 1] - ym
+        sxx += w[i] * dx * dx
+        sxy += w[i] * dx * dy
+        syy += w[i] * dy * dy
     alpha = 0.5 * math.atan2(-2.0 * sxy, syy - sxx)
-    r = m[0] * math.cos(alpha) + m[1] * math.sin(alpha)
+    r = xm * math.cos(alpha) + ym * math.sin(alpha)
     if r < 0:
         r, alpha = -r, alpha + math.pi
-    return _Moments(wrap_angle(alpha), r, m, W, d, sxx, syy, sxy)
+    a = alpha + math.pi  # in [pi/2, 5 pi/2]: wrapped to (-pi, pi] as wrap_angle does
+    if a >= TWO_PI:
+        a -= TWO_PI
+    return a - math.pi, r, xm, ym, W, sxx, syy, sxy
 
 
-def _fit_cov(f: _Moments, w: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """Covariance (2 x 2) of (alpha, r): sum over the points of J_i cov_i J_i^T, with J_i =
-    d(alpha, r)/d(x_i, y_i) (rows alpha, r; columns x, y) and each cov_i symmetric."""
-    dx, dy = f.d[:, 0], f.d[:, 1]
-    num, den = -2.0 * f.sxy, f.syy - f.sxx
+@numba.njit(cache=True, nogil=True)
+def _fit_kernel(pts, cov, refine):
+    """``fit_line`` on points (N, 2) with covariances (N, 2, 2): (alpha, r, C_aa, C_ar, C_rr,
+    t0, t1). C = sum_i J_i cov_i J_i^T with J_i = d(alpha, r)/d(x_i, y_i), each cov_i taken
+    symmetric."""
+    n = pts.shape[0]
+    w = np.ones(n)
+    alpha, r, xm, ym, W, sxx, syy, sxy = _moments(pts, w)
+    if refine:
+        c_, s_ = math.cos(alpha), math.sin(alpha)
+        for i in range(n):
+            o = 0.5 * (cov[i, 0, 1] + cov[i, 1, 0])
+            var = c_ * c_ * cov[i, 0, 0] + 2.0 * c_ * s_ * o + s_ * s_ * cov[i, 1, 1]
+            w[i] = 1.0 / max(var, 1e-12)
+        alpha, r, xm, ym, W, sxx, syy, sxy = _moments(pts, w)
+    num, den = -2.0 * sxy, syy - sxx
     q = num * num + den * den
     da_dnum, da_dden = 0.5 * den / q, -0.5 * num / q
-    a = da_dnum * (-2.0 * w * dy) + da_dden * (-2.0 * w * dx)  # d alpha / d x_i
-    b = da_dnum * (-2.0 * w * dx) + da_dden * (2.0 * w * dy)  # d alpha / d y_i
-    c_, s_ = math.cos(f.alpha), math.sin(f.alpha)
-    lever = -f.centroid[0] * s_ + f.centroid[1] * c_
-    c = w * (c_ / f.W) + lever * a  # d r / d x_i
-    d = w * (s_ / f.W) + lever * b  # d r / d y_i
-    p, o, t = cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1]
-    c00 = (a * a) @ p + 2.0 * ((a * b) @ o) + (b * b) @ t
-    c01 = (a * c) @ p + (a * d + b * c) @ o + (b * d) @ t
-    c11 = (c * c) @ p + 2.0 * ((c * d) @ o) + (d * d) @ t
-    return np.array([[c00, c01], [c01, c11]])
+    c_, s_ = math.cos(alpha), math.sin(alpha)
+    lever = -xm * s_ + ym * c_
+    c00 = c01 = c11 = 0.0
+    t0, t1 = math.inf, -math.inf
+    for i in range(n):
+        dx, dy = pts[i, 0] - xm, pts[i, 1] - ym
+        a = da_dnum * (-2.0 * w[i] * dy) + da_dden * (-2.0 * w[i] * dx)  # d alpha / d x_i
+        b = da_dnum * (-2.0 * w[i] * dx) + da_dden * (2.0 * w[i] * dy)  # d alpha / d y_i
+        c = w[i] * (c_ / W) + lever * a  # d r / d x_i
+        d = w[i] * (s_ / W) + lever * b  # d r / d y_i
+        p, o, t = cov[i, 0, 0], 0.5 * (cov[i, 0, 1] + cov[i, 1, 0]), cov[i, 1, 1]
+        c00 += a * a * p + 2.0 * a * b * o + b * b * t
+        c01 += a * c * p + (a * d + b * c) * o + b * d * t
+        c11 += c * c * p + 2.0 * c * d * o + d * d * t
+        along = -pts[i, 0] * s_ + pts[i, 1] * c_
+        t0, t1 = min(t0, along), max(t1, along)
+    return alpha, r, c00, c01, c11, t0, t1
 
 
 def fit_line(pts: np.ndarray, cov: np.ndarray | None = None, refine: bool = True) -> Line:
@@ -128,20 +145,17 @@ def fit_line(pts: np.ndarray, cov: np.ndarray | None = None, refine: bool = True
     Without covariances every point gets weight 1 and an isotropic 1 cm standard deviation for
     the covariance of the result.
     """
-    pts = np.asarray(pts, dtype=float)
+    pts = np.ascontiguousarray(pts, dtype=float)
     if len(pts) < 2:
         raise ValueError("a line needs at least 2 points")
     if cov is None:
-        cov = np.broadcast_to(np.eye(2) * 1e-4, (len(pts), 2, 2))
+        cov = np.zeros((len(pts), 2, 2))
+        cov[:, 0, 0] = cov[:, 1, 1] = 1e-4
         refine = False
-    w = np.ones(len(pts))
-    f = _fit_weighted(pts, w)
-    if refine:
-        n = np.array([math.cos(f.alpha), math.sin(f.alpha)])
-        w = 1.0 / np.maximum((cov @ n) @ n, 1e-12)
-        f = _fit_weighted(pts, w)
-    along = pts @ np.array([-math.sin(f.alpha), math.cos(f.alpha)])
-    return Line(f.alpha, f.r, _fit_cov(f, w, cov), len(pts), float(along.min()), float(along.max()))
+    alpha, r, c00, c01, c11, t0, t1 = _fit_kernel(
+        pts, np.ascontiguousarray(cov, dtype=float), refine
+    )
+    return Line(alpha, r, np.array([[c00, c01], [c01, c11]]), len(pts), t0, t1)
 
 
 def fit_line_cartesian(pts: np.ndarray) -> Line:

@@ -46,13 +46,18 @@ def _fit(pts, cov, idx) -> Line:
     return fit_line(pts[idx], None if cov is None else cov[idx])
 
 
-def _largest_run(along: np.ndarray, max_gap: float) -> np.ndarray:
-    """Indices (into ``along``) of the longest run without a gap larger than ``max_gap``."""
+@numba.njit(cache=True, nogil=True)
+def _largest_run(along, max_gap):
+    """Indices (into ``along``) of the longest run without a gap larger than ``max_gap``, in
+    the order along the line (the first of equally long runs)."""
     order = np.argsort(along)
-    gaps = np.nonzero(np.diff(along[order]) > max_gap)[0]
-    bounds = np.concatenate([[0], gaps + 1, [len(order)]])
-    k = int(np.argmax(np.diff(bounds)))
-    return order[bounds[k] : bounds[k + 1]]
+    best_lo, best_n, lo = 0, 0, 0
+    for k in range(1, order.shape[0] + 1):
+        if k == order.shape[0] or along[order[k]] - along[order[k - 1]] > max_gap:
+            if k - lo > best_n:
+                best_lo, best_n = lo, k - lo
+            lo = k
+    return order[best_lo : best_lo + best_n]
 
 
 def _accept(line: Line, cfg: SegmentConfig) -> bool:

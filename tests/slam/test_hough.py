@@ -72,15 +72,18 @@ def test_axis_points_bias_ransac_but_not_the_hough_vote(advrob, robot):
 
 
 def _votes_numpy(sensor_xy, sensor_yaw, ranges, offsets, cfg: HoughConfig):
-    """The vote written as numpy array operations: the compiled kernel's reference."""
-    phi = sensor_yaw[:, None] + offsets[None, :]
-    rho = sensor_xy[:, 0, None] * np.cos(phi) + sensor_xy[:, 1, None] * np.sin(phi)
-    rho = rho + ranges[:, None]
-    phi = np.where(rho < 0, phi + math.pi, phi)
-    rho = np.abs(rho)
+    """The vote written as numpy array operations: the compiled kernel's reference (the same
+    arithmetic: the beam turned by each offset, bins counted in steps from -pi)."""
+    step = math.radians(cfg.phi_step_deg)
+    c0, s0 = np.cos(sensor_yaw)[:, None], np.sin(sensor_yaw)[:, None]
+    c = c0 * np.cos(offsets)[None] - s0 * np.sin(offsets)[None]
+    s = s0 * np.cos(offsets)[None] + c0 * np.sin(offsets)[None]
+    rho = sensor_xy[:, 0, None] * c + sensor_xy[:, 1, None] * s + ranges[:, None]
     n_phi, n_rho = round(360.0 / cfg.phi_step_deg), round(cfg.rho_max_m / cfg.rho_step_m)
-    i = np.floor((np.degrees(geo.wrap_angle(phi)) + 180.0) / cfg.phi_step_deg).astype(int)
-    i %= n_phi
+    u = (sensor_yaw[:, None] + math.pi) * (1.0 / step) + offsets[None] * (1.0 / step)
+    u = np.where(rho < 0, u + 0.5 * n_phi, u)
+    rho = np.abs(rho)
+    i = np.floor(u).astype(int) % n_phi
     j = np.floor(rho / cfg.rho_step_m).astype(int)
     ok = j < n_rho
     n_used = int(j[ok].max()) + 2 if ok.any() else 1
@@ -100,12 +103,24 @@ def test_the_compiled_vote_is_the_numpy_vote_exactly(advrob, robot):
         xy = rng.uniform(-3.0, 3.0, (n, 2))
         yaw = rng.uniform(-4.0, 4.0, n)
         r = rng.uniform(0.05, 1.0, n)
-        flat, acc = _vote_kernel(xy, yaw, r, offsets, cfg.phi_step_deg, cfg.rho_step_m, 360, 300)
+        flat, acc = _vote_kernel(xy, yaw, r, offsets, step, cfg.rho_step_m, 360, 300)
         want_flat, want_acc = _votes_numpy(xy, yaw, r, offsets, cfg)
         assert np.array_equal(flat, want_flat) and np.array_equal(acc, want_acc)
         assert (flat < 0).any() or n < 400
+        # Each cell holds its vote's line: the tangent line at yaw + offset, normal flipped
+        # when it passes behind the origin.
+        phi = yaw[:, None] + offsets[None]
+        rho = xy[:, :1] * np.cos(phi) + xy[:, 1:] * np.sin(phi) + r[:, None]
+        phi, rho = np.where(rho < 0, phi + math.pi, phi), np.abs(rho)
+        n_used = acc.shape[1]
+        ok = flat >= 0
+        centre_phi = -math.pi + (flat[ok] // n_used + 0.5) * step
+        centre_rho = (flat[ok] % n_used + 0.5) * cfg.rho_step_m
+        assert np.all(np.abs(geo.wrap_angle(phi[ok] - centre_phi)) <= 0.5 * step + 1e-9)
+        assert np.all(np.abs(rho[ok] - centre_rho) <= 0.5 * cfg.rho_step_m + 1e-9)
+        assert np.all(rho[~ok] >= cfg.rho_max_m - 1e-9)
     bp, _ = _drive_along_partition(advrob, robot, 0)
-    got = _vote_kernel(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, 1.0, 0.01, 360, 600)
+    got = _vote_kernel(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, step, 0.01, 360, 600)
     want = _votes_numpy(bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, HoughConfig())
     assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
 
@@ -123,7 +138,7 @@ def test_a_peaks_support_is_the_numpy_selection_exactly(advrob, robot):
     flipped = 0
     for _ in range(40):
         flat, acc = _vote_kernel(
-            bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, 1.0, 0.01, 360, 600
+            bp.sensor_xy, bp.sensor_yaw, bp.ranges, offsets, step, 0.01, 360, 600
         )
         active = rng.random(len(bp.ranges)) < 0.8
         i, j = np.unravel_index(rng.choice(np.flatnonzero(acc > 2)), acc.shape)
