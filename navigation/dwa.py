@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 from pydantic import Field
 
@@ -152,22 +153,19 @@ class DynamicWindow:
         return out
 
     def _table_clearance(self, pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Clearance (S,) of every sampled arc from the points, by table look-up."""
-        n_s = self._table.shape[0]
-        if len(pts) == 0:
-            return np.full(n_s, np.inf)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
-        u, w = c * dx + s * dy, -s * dx + c * dy
-        cell = self.cfg.table_cell_m
-        n = self._table.shape[1]
-        i = np.floor((u + self._table_half) / cell).astype(np.intp)
-        j = np.floor((w + self._table_half) / cell).astype(np.intp)
-        inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-        if not inside.any():
-            return np.full(n_s, np.inf)
-        flat = self._table.reshape(n_s, -1)[:, i[inside] * n + j[inside]]
-        return flat.min(axis=1)
+        """Clearance (S,) of every sampled arc from the points, by table look-up (float32 as
+        the table, or inf everywhere when no point is within its reach)."""
+        clear, hit = _table_min(
+            self._table,
+            float(pose[0]),
+            float(pose[1]),
+            math.cos(pose[2]),
+            math.sin(pose[2]),
+            np.ascontiguousarray(pts, dtype=float).reshape(-1, 2),
+            self._table_half,
+            self.cfg.table_cell_m,
+        )
+        return clear if hit else np.full(len(clear), np.inf)
 
     def _clearance(self, poses: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Smallest box distance (S,) between the footprint along each arc and the points;
@@ -238,11 +236,31 @@ class DynamicWindow:
 _TABLE_ARCS = 8  # arcs per block of the clearance table
 
 
+@numba.njit(cache=True, nogil=True)
+def _table_min(table, x, y, c, s, pts, half, cell):
+    """Per arc, the smallest tabulated clearance (n, n, S) over the points (N, 2) given in the
+    pose's frame (x, y, cos, sin of its heading), and whether any point was in the table."""
+    n, n_s = table.shape[0], table.shape[2]
+    out = np.full(n_s, np.inf, dtype=np.float32)
+    hit = False
+    for k in range(pts.shape[0]):
+        dx, dy = pts[k, 0] - x, pts[k, 1] - y
+        i = math.floor((c * dx + s * dy + half) / cell)
+        j = math.floor((-s * dx + c * dy + half) / cell)
+        if i < 0 or i >= n or j < 0 or j >= n:
+            continue
+        hit = True
+        for a in range(n_s):
+            out[a] = min(out[a], table[i, j, a])
+    return out, hit
+
+
 @lru_cache(maxsize=8)
 def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, float]:
     """For each arc (v, w) held over the times tk from the base pose (0, 0, 0): the smallest
     box distance between the grown footprint and a point, on a grid of robot-frame points
-    [-reach, reach]^2 (S, n, n) [m], float32. Pure, so cached per geometry."""
+    [-reach, reach]^2 (n, n, S: a cell's arcs side by side) [m], float32. Pure, so cached per
+    geometry."""
     n = math.ceil(2 * reach / cell)
     half = 0.5 * n * cell
     centres = -half + (np.arange(n) + 0.5) * cell
@@ -266,7 +284,7 @@ def _clearance_table(hx, hy, axle, reach, cell, v, w, tk) -> tuple[np.ndarray, f
             q = np.abs(-s * dx + c * dy) - hy
             gap = np.where((u > 0) & (q > 0), np.hypot(u, q), np.maximum(u, q))
             np.minimum(table[rows], gap.astype(np.float32), out=table[rows])
-    return table.reshape(len(v), n, n), half
+    return np.ascontiguousarray(table.reshape(len(v), n, n).transpose(1, 2, 0)), half
 
 
 def _arc_ends(pose: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 
@@ -49,38 +50,22 @@ class EchoMemory:
         half = math.radians(arc_half_angle_deg)
         self._arc = np.linspace(-half, half, arc_samples) if arc_samples > 1 else np.zeros(1)
 
-    def echo_points(self, pose: np.ndarray, ranges: np.ndarray) -> np.ndarray:
-        """Arc samples (M, 2) of the finite readings, in the pose frame."""
-        hit = np.isfinite(ranges)
-        if not hit.any():
-            return np.zeros((0, 2))
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        sx = pose[0] + c * self._sonar_xy[hit, 0] - s * self._sonar_xy[hit, 1]
-        sy = pose[1] + s * self._sonar_xy[hit, 0] + c * self._sonar_xy[hit, 1]
-        ang = (pose[2] + self._sonar_yaw[hit])[:, None] + self._arc[None, :]
-        r = ranges[hit][:, None]
-        return np.column_stack(
-            [(sx[:, None] + r * np.cos(ang)).ravel(), (sy[:, None] + r * np.sin(ang)).ravel()]
-        )
-
     def add(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> None:
         """Stamp the cells under the echo arcs of one reading taken at ``pose`` at time ``t``."""
-        pts = self.echo_points(pose, ranges)
-        if len(pts) == 0:
-            return
-        ij = np.floor((pts - self.origin) / self.cell).astype(np.int64)
-        ok = (
-            (ij[:, 0] >= 0)
-            & (ij[:, 0] < self.shape[1])
-            & (ij[:, 1] >= 0)
-            & (ij[:, 1] < self.shape[0])
+        _stamp(
+            self.stamp,
+            self.confirmed,
+            np.asarray(pose, dtype=float),
+            np.asarray(ranges, dtype=float),
+            self._sonar_xy,
+            self._sonar_yaw,
+            self._arc,
+            self.origin[0],
+            self.origin[1],
+            self.cell,
+            t,
+            self.confirm_s,
         )
-        cells = np.unique(ij[ok, 1] * self.shape[1] + ij[ok, 0])  # once per reading
-        stamp, confirmed = self.stamp.reshape(-1), self.confirmed.reshape(-1)
-        last = stamp[cells]
-        again = (last < t) & (t - last <= self.confirm_s)
-        confirmed[cells[again]] = t
-        stamp[cells] = t
 
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
         """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon."""
@@ -105,3 +90,29 @@ class EchoMemory:
         if self.min_hits == 2:
             return self.confirmed[window] >= t - self.horizon_s
         return self.stamp[window] >= t - self.horizon_s
+
+
+@numba.njit(cache=True, nogil=True)
+def _stamp(stamp, confirmed, pose, ranges, sonar_xy, sonar_yaw, arc, x0, y0, cell, t, confirm_s):
+    """``EchoMemory.add``: each finite reading's arc samples, in the pose's frame, stamp their
+    cells with ``t``; a cell stamped by an earlier reading less than ``confirm_s`` ago is
+    confirmed. A cell two samples of one reading share counts once (its second visit finds
+    its own stamp)."""
+    rows, cols = stamp.shape
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    for k in range(ranges.shape[0]):
+        r = ranges[k]
+        if not math.isfinite(r):
+            continue
+        sx = pose[0] + c * sonar_xy[k, 0] - s * sonar_xy[k, 1]
+        sy = pose[1] + s * sonar_xy[k, 0] + c * sonar_xy[k, 1]
+        for a in range(arc.shape[0]):
+            ang = (pose[2] + sonar_yaw[k]) + arc[a]
+            col = math.floor((sx + r * math.cos(ang) - x0) / cell)
+            row = math.floor((sy + r * math.sin(ang) - y0) / cell)
+            if col < 0 or col >= cols or row < 0 or row >= rows:
+                continue
+            last = stamp[row, col]
+            if last < t and t - last <= confirm_s:
+                confirmed[row, col] = t
+            stamp[row, col] = t

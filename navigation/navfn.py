@@ -74,16 +74,26 @@ class NavigationFunction:
 
     def value(self, xy: np.ndarray) -> np.ndarray:
         """Cost-to-go at points (N, 2), bilinear between cell centres [m]."""
-        xy = np.atleast_2d(xy)
-        f = (xy - self.origin) / self.cell - 0.5
-        c0 = np.clip(np.floor(f[:, 0]).astype(int), 0, self.shape[1] - 2)
-        r0 = np.clip(np.floor(f[:, 1]).astype(int), 0, self.shape[0] - 2)
-        tx = np.clip(f[:, 0] - c0, 0.0, 1.0)
-        ty = np.clip(f[:, 1] - r0, 0.0, 1.0)
-        k = self.cost
+        xy = np.ascontiguousarray(np.atleast_2d(xy), dtype=float)
+        return _bilinear(self.cost, self.origin[0], self.origin[1], self.cell, xy)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bilinear(k, x0, y0, cell, xy):
+    """Bilinear interpolation of the cell-centred field ``k`` (rows y, columns x) at the points
+    (N, 2); beyond the outer centres the edge cells' values are held."""
+    rows, cols = k.shape
+    out = np.empty(xy.shape[0])
+    for n in range(xy.shape[0]):
+        fx, fy = (xy[n, 0] - x0) / cell - 0.5, (xy[n, 1] - y0) / cell - 0.5
+        c0 = min(max(math.floor(fx), 0), cols - 2)
+        r0 = min(max(math.floor(fy), 0), rows - 2)
+        tx = min(max(fx - c0, 0.0), 1.0)
+        ty = min(max(fy - r0, 0.0), 1.0)
         top = k[r0, c0] * (1 - tx) + k[r0, c0 + 1] * tx
         bottom = k[r0 + 1, c0] * (1 - tx) + k[r0 + 1, c0 + 1] * tx
-        return top * (1 - ty) + bottom * ty
+        out[n] = top * (1 - ty) + bottom * ty
+    return out
 
 
 def _same_inputs(a: tuple, b: tuple) -> bool:

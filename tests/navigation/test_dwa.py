@@ -13,26 +13,38 @@ from navigation.navfn import NavigationFunction, blocked_cells
 from navigation.posture import PostureConfig, PostureController
 
 
-def test_echo_points_lie_on_the_arc(robot):
+def test_an_echo_stamps_the_cells_under_its_arc(robot):
     mem = EchoMemory(
         (0, 10, 0, 10), robot.sonar_xy, robot.sonar_yaw, arc_half_angle_deg=12, arc_samples=5
     )
     ranges = np.full(16, np.inf)
     ranges[3] = 0.5  # US4, +10 deg
     pose = np.array([5.0, 5.0, 0.3])
-    pts = mem.echo_points(pose, ranges)
     sensor = (
         pose[:2]
         + np.array([[math.cos(0.3), -math.sin(0.3)], [math.sin(0.3), math.cos(0.3)]])
         @ robot.sonar_xy[3]
     )
-    assert len(pts) == 5
-    assert np.allclose(np.hypot(*(pts - sensor).T), 0.5)
-    bearings = np.degrees(np.arctan2(pts[:, 1] - sensor[1], pts[:, 0] - sensor[0]))
-    assert bearings == pytest.approx(math.degrees(0.3) + 10 + np.linspace(-12, 12, 5))
+    bearings = 0.3 + math.radians(10) + np.radians(np.linspace(-12, 12, 5))
+    arc = sensor + 0.5 * np.column_stack([np.cos(bearings), np.sin(bearings)])
+    want = {(int(r), int(c)) for c, r in np.floor(arc / mem.cell)}  # the extent starts at 0
     mem.add(pose, ranges, t=1.0)
-    assert len(mem.points_near(pose[:2], 1.0, t=2.0)) >= 3
+    assert set(zip(*np.nonzero(mem.occupied(1.0)), strict=True)) == want
+    assert len(mem.points_near(pose[:2], 1.0, t=2.0)) == len(want)
     assert len(mem.points_near(pose[:2], 1.0, t=1.0 + mem.horizon_s + 0.1)) == 0  # forgotten
+
+
+def test_with_two_hits_an_echo_counts_once_another_reading_confirms_it(robot):
+    mem = EchoMemory((0, 10, 0, 10), robot.sonar_xy, robot.sonar_yaw, min_hits=2, confirm_s=0.5)
+    ranges = np.full(16, np.inf)
+    ranges[3] = 0.5
+    pose = np.array([5.0, 5.0, 0.3])
+    mem.add(pose, ranges, t=1.0)
+    assert not mem.occupied(1.0).any()  # one reading, even where its samples share a cell
+    mem.add(pose, ranges, t=2.0)  # too late to confirm the first
+    assert not mem.occupied(2.0).any()
+    mem.add(pose, ranges, t=2.4)
+    assert mem.occupied(2.4).sum() == (mem.stamp == 2.4).sum() > 0
 
 
 def test_navigation_function_goes_round_a_wall():
