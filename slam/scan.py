@@ -17,10 +17,12 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from pydantic import Field
 
 from sim import geometry as geo
+from sim.geometry import TWO_PI
 from sim.strict import StrictModel
 
 
@@ -43,17 +45,30 @@ def sonar_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points (M, 2) in the base frame for the finite readings, their covariances (M, 2, 2),
     and the indices of the sonars they come from (M,)."""
-    idx = np.nonzero(np.isfinite(ranges))[0]
-    r = ranges[idx]
-    c, s = np.cos(sonar_yaw[idx]), np.sin(sonar_yaw[idx])
-    pts = sonar_xy[idx] + r[:, None] * np.column_stack([c, s])
-    sigma_across = r * math.radians(cone_full_angle_deg) / math.sqrt(12.0)
-    along = np.stack([c, s], axis=1)
-    across = np.stack([-s, c], axis=1)
-    cov = (
-        sigma_range_m**2 * along[:, :, None] * along[:, None, :]
-        + (sigma_across**2)[:, None, None] * across[:, :, None] * across[:, None, :]
+    return _sonar_points(
+        np.asarray(ranges, dtype=float),
+        np.asarray(sonar_xy, dtype=float),
+        np.asarray(sonar_yaw, dtype=float),
+        sigma_range_m**2,
+        math.radians(cone_full_angle_deg),
     )
+
+
+@numba.njit(cache=True, nogil=True)
+def _sonar_points(ranges, sonar_xy, sonar_yaw, var_range, cone_rad):
+    """``sonar_points``: the range variance along the beam, the variance of a bearing uniform
+    over the cone across it, (r cone / sqrt(12))^2."""
+    idx = np.flatnonzero(np.isfinite(ranges))
+    m = idx.shape[0]
+    pts, cov = np.empty((m, 2)), np.empty((m, 2, 2))
+    for k in range(m):
+        i = idx[k]
+        r, c, s = ranges[i], math.cos(sonar_yaw[i]), math.sin(sonar_yaw[i])
+        pts[k, 0], pts[k, 1] = sonar_xy[i, 0] + r * c, sonar_xy[i, 1] + r * s
+        var_across = (r * cone_rad / math.sqrt(12.0)) ** 2
+        cov[k, 0, 0] = var_range * c * c + var_across * -s * -s
+        cov[k, 0, 1] = cov[k, 1, 0] = var_range * c * s + var_across * -s * c
+        cov[k, 1, 1] = var_range * s * s + var_across * c * c
     return pts, cov, idx
 
 
@@ -167,45 +182,88 @@ class ScanBuffer:
                 empty,
             )
         odom_pose = np.asarray(odom_pose, dtype=float)
-        inv = geo.inverse(odom_pose)
-        R_now = geo.rot2(-odom_pose[2])
         st = self._stacked = _Stacked.update(self._stacked, self._entries)
-        order = np.repeat(np.arange(len(st.counts)), st.counts)
-        # Per point: the capture pose and covariance of its reading.
-        cap_pose = st.pose[order]
-        cap_cov = st.cov[order]
-        sonar = st.sonar
-        pts = geo.transform_points(inv, st.pts_odom)
-        capture = geo.transform_poses(inv, cap_pose)  # capture base frames, current base frame
-        c, s = np.cos(capture[:, 2]), np.sin(capture[:, 2])
-        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-        cov = R @ st.cov_base @ R.transpose(0, 2, 1)
-        # Drift since capture: its position part rotated into the current base frame, and
-        # its heading part, which turns the old points about the robot's current position
-        # (an error in the relative heading rotates them about it).
-        d_cov = np.asarray(odom_cov)[None] - cap_cov
-        d_pos = R_now[None] @ d_cov[:, :2, :2] @ R_now.T[None]
-        var_th = np.maximum(d_cov[:, 2, 2], 0.0)
-        perp = np.column_stack([-pts[:, 1], pts[:, 0]])
-        cov = cov + d_pos + var_th[:, None, None] * perp[:, :, None] * perp[:, None, :]
-        sensor_xy = np.column_stack(
-            [
-                capture[:, 0] + c * self._xy[sonar, 0] - s * self._xy[sonar, 1],
-                capture[:, 1] + s * self._xy[sonar, 0] + c * self._xy[sonar, 1],
-            ]
+        pts, cov, order, sensor_xy, sensor_yaw, d_pos, var_th = _in_base(
+            geo.inverse(odom_pose),
+            geo.rot2(-odom_pose[2]),
+            np.asarray(odom_cov, dtype=float),
+            st.counts,
+            st.pose,
+            st.cov,
+            st.pts_odom,
+            st.cov_base,
+            st.sonar,
+            self._xy,
+            self._yaw,
         )
         return BufferPoints(
             pts,
             cov,
             order,
-            sonar,
+            st.sonar,
             sensor_xy,
-            capture[:, 2] + self._yaw[sonar],
+            sensor_yaw,
             st.ranges,
             d_pos,
             var_th,
             self._readings - 1 - st.reading[order],
         )
+
+
+@numba.njit(cache=True, nogil=True)
+def _in_base(inv, R_now, odom_cov, counts, pose, cov, pts_odom, cov_base, sonar, xy, yaw):
+    """``ScanBuffer.points``' arithmetic, entry by entry (E readings of ``counts`` points):
+    the points in the current base frame (``inv``: the odometry frame in it), their sensor
+    covariance turned from the capture frame, plus the odometry drift since capture — its
+    position part turned into the current base frame (``R_now``), its heading part turning
+    the point about the robot's position (an error in the relative heading rotates old
+    points about it) —, and where each sonar was and pointed when it fired."""
+    n = pts_odom.shape[0]
+    pts, out_cov, d_pos = np.empty((n, 2)), np.empty((n, 2, 2)), np.empty((n, 2, 2))
+    order, sensor_xy = np.empty(n, dtype=np.int64), np.empty((n, 2))
+    sensor_yaw, var_th = np.empty(n), np.empty(n)
+    ci, si = math.cos(inv[2]), math.sin(inv[2])
+    D, R, T = np.empty((2, 2)), np.empty((2, 2)), np.empty((2, 2))
+    k = 0
+    for e in range(counts.shape[0]):
+        # The capture base frame in the current one.
+        cx = inv[0] + ci * pose[e, 0] - si * pose[e, 1]
+        cy = inv[1] + si * pose[e, 0] + ci * pose[e, 1]
+        w = (pose[e, 2] + inv[2] + math.pi) % TWO_PI
+        th = (w + TWO_PI if w <= 0.0 else w) - math.pi
+        c, s = math.cos(th), math.sin(th)
+        R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
+        for i in range(2):  # the position drift since capture, in the current base frame
+            for j in range(2):
+                T[i, j] = R_now[i, 0] * (odom_cov[0, j] - cov[e, 0, j]) + R_now[i, 1] * (
+                    odom_cov[1, j] - cov[e, 1, j]
+                )
+        for i in range(2):
+            for j in range(2):
+                D[i, j] = T[i, 0] * R_now[j, 0] + T[i, 1] * R_now[j, 1]
+        vth = max(odom_cov[2, 2] - cov[e, 2, 2], 0.0)
+        for _ in range(counts[e]):
+            px = inv[0] + ci * pts_odom[k, 0] - si * pts_odom[k, 1]
+            py = inv[1] + si * pts_odom[k, 0] + ci * pts_odom[k, 1]
+            pts[k, 0], pts[k, 1] = px, py
+            perp0, perp1 = -py, px
+            for i in range(2):
+                for j in range(2):
+                    T[i, j] = R[i, 0] * cov_base[k, 0, j] + R[i, 1] * cov_base[k, 1, j]
+            for i in range(2):
+                pi = perp0 if i == 0 else perp1
+                for j in range(2):
+                    pj = perp0 if j == 0 else perp1
+                    rot = T[i, 0] * R[j, 0] + T[i, 1] * R[j, 1]
+                    out_cov[k, i, j] = rot + D[i, j] + vth * pi * pj
+                    d_pos[k, i, j] = D[i, j]
+            m = sonar[k]
+            sensor_xy[k, 0] = cx + c * xy[m, 0] - s * xy[m, 1]
+            sensor_xy[k, 1] = cy + s * xy[m, 0] + c * xy[m, 1]
+            sensor_yaw[k] = th + yaw[m]
+            order[k], var_th[k] = e, vth
+            k += 1
+    return pts, out_cov, order, sensor_xy, sensor_yaw, d_pos, var_th
 
 
 @dataclass(frozen=True)
