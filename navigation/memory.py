@@ -68,17 +68,13 @@ class EchoMemory:
         )
 
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
-        """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon."""
-        lo = np.floor((xy - radius - self.origin) / self.cell).astype(int)
-        hi = np.floor((xy + radius - self.origin) / self.cell).astype(int) + 1
-        c0, r0 = max(lo[0], 0), max(lo[1], 0)
-        c1, r1 = min(hi[0], self.shape[1]), min(hi[1], self.shape[0])
-        if c0 >= c1 or r0 >= r1:
-            return np.zeros((0, 2))
-        rows, cols = np.nonzero(self._recent(t, np.s_[r0:r1, c0:c1]))
-        pts = self.origin + (np.column_stack([cols + c0, rows + r0]) + 0.5) * self.cell
-        d2 = np.sum((pts - xy) ** 2, axis=1)
-        return pts[d2 <= radius * radius]
+        """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon
+        (row by row)."""
+        times = self.confirmed if self.min_hits == 2 else self.stamp
+        return _near(
+            times, t - self.horizon_s, float(xy[0]), float(xy[1]), radius,
+            self.origin[0], self.origin[1], self.cell,
+        )  # fmt: skip
 
     def occupied(self, t: float) -> np.ndarray:
         """Boolean grid [row = y, col = x] of the cells stamped within the horizon."""
@@ -116,3 +112,24 @@ def _stamp(stamp, confirmed, pose, ranges, sonar_xy, sonar_yaw, arc, x0, y0, cel
             if last < t and t - last <= confirm_s:
                 confirmed[row, col] = t
             stamp[row, col] = t
+
+
+@numba.njit(cache=True, nogil=True)
+def _near(times, since, x, y, radius, x0, y0, cell):
+    """``EchoMemory.points_near`` over the cells of ``times`` stamped at ``since`` or later."""
+    rows, cols = times.shape
+    c0 = max(math.floor((x - radius - x0) / cell), 0)
+    r0 = max(math.floor((y - radius - y0) / cell), 0)
+    c1 = min(math.floor((x + radius - x0) / cell) + 1, cols)
+    r1 = min(math.floor((y + radius - y0) / cell) + 1, rows)
+    out = np.empty((max(r1 - r0, 0) * max(c1 - c0, 0), 2))
+    n = 0
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if times[r, c] < since:
+                continue
+            px, py = x0 + (c + 0.5) * cell, y0 + (r + 0.5) * cell
+            if (px - x) ** 2 + (py - y) ** 2 <= radius * radius:
+                out[n, 0], out[n, 1] = px, py
+                n += 1
+    return out[:n]

@@ -109,59 +109,84 @@ def _same_inputs(a: tuple, b: tuple) -> bool:
 def _dijkstra(blocked, cell_cost, r0, c0, steps, lengths, blocked_cost):
     """Cost-to-go from every cell to (r0, c0) on the 8-connected grid: an edge costs its
     length, times ``blocked_cost`` when either end is blocked, times the mean of its ends'
-    ``cell_cost`` (none when that is empty). Binary heap with lazy deletion."""
+    ``cell_cost`` (none when that is empty). A binary heap of (distance, cell) pairs with
+    decrease-key (each cell queued once) over the grid framed by settled cells, so that no
+    neighbour needs a bounds check."""
     rows, cols = blocked.shape
     has_cost = cell_cost.shape[0] > 0
-    dist = np.full((rows, cols), np.inf)
-    done = np.zeros((rows, cols), dtype=np.bool_)
-    cap = 8 * rows * cols + 1
-    heap_d = np.empty(cap)
-    heap_i = np.empty(cap, dtype=np.int64)
-    dist[r0, c0] = 0.0
-    heap_d[0], heap_i[0], n = 0.0, r0 * cols + c0, 1
+    W = cols + 2  # padded: a frame of settled cells stops the search at the edges
+    N = (rows + 2) * W
+    dist = np.full(N, np.inf)
+    pos = np.full(N, -1, dtype=np.int64)  # heap slot, -1 never queued, -2 settled
+    blk = np.zeros(N, dtype=np.bool_)
+    cc = np.ones(N, dtype=cell_cost.dtype) if has_cost else np.ones(1, dtype=cell_cost.dtype)
+    for r in range(rows):
+        for c in range(cols):
+            blk[(r + 1) * W + c + 1] = blocked[r, c]
+            if has_cost:
+                cc[(r + 1) * W + c + 1] = cell_cost[r, c]
+    for c in range(W):
+        pos[c] = pos[(rows + 1) * W + c] = -2
+    for r in range(rows + 2):
+        pos[r * W] = pos[r * W + W - 1] = -2
+    off = np.empty(steps.shape[0], dtype=np.int64)
+    for e in range(steps.shape[0]):
+        off[e] = steps[e, 0] * W + steps[e, 1]
+    heap = np.empty(rows * cols, dtype=np.int64)
+    hd = np.empty(rows * cols)
+    src = (r0 + 1) * W + c0 + 1
+    dist[src] = 0.0
+    heap[0], hd[0], pos[src], n = src, 0.0, 0, 1
     while n:
-        d, node = heap_d[0], heap_i[0]
+        node = heap[0]
+        pos[node] = -2
         n -= 1
-        # Pop: move the last item to the root and sift it down.
         if n:
-            hd, hi, k = heap_d[n], heap_i[n], 0
+            last, dl, k = heap[n], hd[n], 0
             while True:
                 child = 2 * k + 1
                 if child >= n:
                     break
-                if child + 1 < n and heap_d[child + 1] < heap_d[child]:
+                if child + 1 < n and hd[child + 1] < hd[child]:
                     child += 1
-                if heap_d[child] >= hd:
+                if hd[child] >= dl:
                     break
-                heap_d[k], heap_i[k] = heap_d[child], heap_i[child]
+                heap[k], hd[k] = heap[child], hd[child]
+                pos[heap[k]] = k
                 k = child
-            heap_d[k], heap_i[k] = hd, hi
-        r, c = node // cols, node % cols
-        if done[r, c]:
-            continue
-        done[r, c] = True
-        for e in range(steps.shape[0]):
-            rr, cc = r + steps[e, 0], c + steps[e, 1]
-            if rr < 0 or rr >= rows or cc < 0 or cc >= cols or done[rr, cc]:
+            heap[k], hd[k] = last, dl
+            pos[last] = k
+        d = dist[node]
+        b = blk[node]
+        for e in range(off.shape[0]):
+            nb = node + off[e]
+            p = pos[nb]
+            if p == -2:
                 continue
-            w = lengths[e] * (blocked_cost if blocked[r, c] or blocked[rr, cc] else 1.0)
+            w = lengths[e] * (blocked_cost if b or blk[nb] else 1.0)
             if has_cost:
                 # The ends' sum in the array's own precision, as numpy sums them.
-                w = w * (0.5 * (cell_cost[rr, cc] + cell_cost[r, c]))
+                w = w * (0.5 * (cc[nb] + cc[node]))
             nd = d + w
-            if nd < dist[rr, cc]:
-                dist[rr, cc] = nd
-                # Push: append and sift up.
-                k = n
-                n += 1
-                while k:
-                    parent = (k - 1) // 2
-                    if heap_d[parent] <= nd:
+            if nd < dist[nb]:
+                dist[nb] = nd
+                if p == -1:
+                    p = n
+                    n += 1
+                while p:
+                    parent = (p - 1) // 2
+                    if hd[parent] <= nd:
                         break
-                    heap_d[k], heap_i[k] = heap_d[parent], heap_i[parent]
-                    k = parent
-                heap_d[k], heap_i[k] = nd, rr * cols + cc
-    return dist
+                    heap[p], hd[p] = heap[parent], hd[parent]
+                    pos[heap[p]] = p
+                    p = parent
+                heap[p], hd[p] = nb, nd
+                pos[nb] = p
+    out = np.empty((rows, cols))
+    for r in range(rows):
+        for c in range(cols):
+            out[r, c] = dist[(r + 1) * W + c + 1]
+    return out
 
 
 def blocked_cells(points: np.ndarray, target: NavigationFunction, radius_m: float) -> np.ndarray:
