@@ -168,19 +168,15 @@ class DynamicWindow:
         return clear if hit else np.full(len(clear), np.inf)
 
     def _clearance(self, poses: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Smallest box distance (S,) between the footprint along each arc and the points;
-        negative means a point is inside the footprint grown by the margin."""
-        if len(pts) == 0:
-            return np.full(poses.shape[0], np.inf)
-        c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-        dx = pts[None, None, :, 0] - poses[..., 0, None]
-        dy = pts[None, None, :, 1] - poses[..., 1, None]
-        u = np.abs(c * dx + s * dy) - self._hx
-        w = np.abs(-s * dx + c * dy) - self._hy
-        gap = np.where(
-            (u > 0) & (w > 0), np.hypot(np.maximum(u, 0), np.maximum(w, 0)), np.maximum(u, w)
+        """Smallest box distance (S,) between the footprint along each arc (poses (S, K, 3))
+        and the points; negative means a point is inside the footprint grown by the margin."""
+        poses = np.ascontiguousarray(poses, dtype=float)
+        return _box_clearance(
+            poses.reshape(-1, poses.shape[-2], 3),
+            np.ascontiguousarray(pts, dtype=float).reshape(-1, 2),
+            self._hx,
+            self._hy,
         )
-        return gap.min(axis=(1, 2))
 
     def choose(
         self,
@@ -234,6 +230,24 @@ class DynamicWindow:
 
 
 _TABLE_ARCS = 8  # arcs per block of the clearance table
+
+
+@numba.njit(cache=True, nogil=True)
+def _box_clearance(poses, pts, hx, hy):
+    """Per arc (S, K poses), the smallest distance between the box of half sizes (hx, hy) at
+    each pose and the points (N, 2): Euclidean outside the box's corners, the larger of the
+    two axis gaps elsewhere (negative inside)."""
+    out = np.full(poses.shape[0], np.inf)
+    for a in range(poses.shape[0]):
+        for k in range(poses.shape[1]):
+            c, s = math.cos(poses[a, k, 2]), math.sin(poses[a, k, 2])
+            for m in range(pts.shape[0]):
+                dx, dy = pts[m, 0] - poses[a, k, 0], pts[m, 1] - poses[a, k, 1]
+                u = abs(c * dx + s * dy) - hx
+                w = abs(-s * dx + c * dy) - hy
+                gap = math.hypot(u, w) if u > 0 and w > 0 else max(u, w)
+                out[a] = min(out[a], gap)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

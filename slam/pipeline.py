@@ -416,7 +416,7 @@ def run(
                 if len(walls) != n_walls or est.nis:  # new walls, or known ones seen further
                     n_walls = len(walls)
                     navigator.set_known_walls(walls)
-            odom_f0_now = localizer.odom_to_f0(est.odom_pose[None])[0]
+            odom_f0_now = geo.compose(localizer.f0_from_odom, est.odom_pose)
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
             command = navigator.update(pose, sonar, frame.t, odom_f0_now)
             done = navigator.done
