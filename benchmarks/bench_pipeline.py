@@ -9,7 +9,9 @@
 * Scaling: the tour driven 1, 2 and 4 times in a row (one bootstrap), each in a fresh process,
   in three interleaved rounds (the fastest of each kept): wall time per simulated second should
   stay within 10 % of the single tour's, and the peak RSS flat; then a one-hour mission (20
-  tours) without `.rrd`, whose peak RSS must stay under 400 MB.
+  tours) without `.rrd`, whose peak RSS must stay under 400 MB. Its time is reported per
+  simulated second against the single tour's and, for the laps after the first (which has the
+  bootstrap), against the second lap's.
 """
 
 from __future__ import annotations
@@ -148,23 +150,42 @@ def scaling() -> None:
         rows.append(_run_child(scene, HOUR_LAPS))
     base = rows[0]["online_s"] / rows[0]["sim_s"]
     base_whole = rows[0]["whole_s"] / rows[0]["sim_s"]
+
+    # The first tour includes the bootstrap (about 40 s of wall following, which costs less
+    # per simulated second than the tour's goals and door passes); the laps after it do not.
+    # The marginal cost of the laps beyond the first, against that of the second, shows
+    # whether anything grows with the mission.
+    def marginal(r):
+        return (r["online_s"] - rows[0]["online_s"]) / (r["sim_s"] - rows[0]["sim_s"])
+
     print(
-        "laps | simulated s | step loop s | per sim s vs 1 lap | whole run s | per sim s vs "
-        "1 lap | peak RSS MB | goals | collisions"
+        "laps | simulated s | step loop s | per sim s vs 1 lap | marginal ms per sim s "
+        "(vs lap 2) | whole run s | per sim s vs 1 lap | peak RSS MB | goals | collisions"
     )
     for r in rows:
+        m = (
+            f"{1e3 * marginal(r):.2f} ({marginal(r) / marginal(rows[1]):.3f})"
+            if r is not rows[0]
+            else "-"
+        )
         print(
             f"{r['laps']:>4} | {r['sim_s']:>11.1f} | {r['online_s']:>11.2f} | "
-            f"{r['online_s'] / r['sim_s'] / base:>18.3f} | {r['whole_s']:>11.2f} | "
+            f"{r['online_s'] / r['sim_s'] / base:>18.3f} | {m:>28} | {r['whole_s']:>11.2f} | "
             f"{r['whole_s'] / r['sim_s'] / base_whole:>18.3f} | {r['rss_mb']:>11.0f} | "
             f"{r['goals']:>5} | {r['collisions']}"
         )
-    linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in rows)
+    short = [r for r in rows if r["laps"] in LAPS]
+    linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in short)
     hour = rows[-1]
     print(
-        f"step loop linear in mission length within 10 %: {verdict(linear)}; the {HOUR_LAPS}-tour "
-        f"mission ({hour['sim_s'] / 60:.0f} simulated minutes) peak RSS {hour['rss_mb']:.0f} MB, "
-        f"target < {TARGET_RSS_MB:.0f} for an hour: {verdict(hour['rss_mb'] < TARGET_RSS_MB)}"
+        f"doubling and quadrupling the mission: time per simulated second within 10 % of the "
+        f"single tour's: {verdict(linear)}; the {HOUR_LAPS}-tour mission "
+        f"({hour['sim_s'] / 60:.0f} simulated minutes): "
+        f"{hour['online_s'] / hour['sim_s'] / base:.3f} of the single tour's per simulated "
+        f"second, its laps after the first "
+        f"{marginal(hour) / marginal(rows[1]):.3f} of the second lap's; peak RSS "
+        f"{hour['rss_mb']:.0f} MB, target < {TARGET_RSS_MB:.0f} for an hour: "
+        f"{verdict(hour['rss_mb'] < TARGET_RSS_MB)}"
     )
 
 
