@@ -109,6 +109,14 @@ class LocalizerConfig(StrictModel):
         ge=0,
         description="... and this length (short lines are furniture, easily mistaken for walls)",
     )
+    update_max_range_m: float | None = Field(
+        1.6,
+        gt=0,
+        description="... and must pass within this of the robot (None: any distance): a wall "
+        "beyond the sonars' reach (1 m from a ring 0.21 m from the base point) is only the "
+        "buffer's memory of it, fused before, and its old returns, bent by the odometry since, "
+        "turned the heading by degrees",
+    )
     reuse_exponent: float = Field(0.5, ge=0, le=1, description="R is inflated by reuse^this")
     map_add_min_points: int = Field(60, ge=2)
     map_add_min_length_m: float = Field(1.5, gt=0)
@@ -350,6 +358,7 @@ class Localizer:
             for i, ln in enumerate(lines)
             if ln.n_points >= self.cfg.update_min_points
             and ln.length >= self.cfg.update_min_length_m
+            and (self.cfg.update_max_range_m is None or ln.r <= self.cfg.update_max_range_m)
         ]
         lines = [lines[i] for i in keep]
         fresh = set(range(len(lines)))  # the lines the divergence test looks at

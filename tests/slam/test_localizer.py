@@ -9,6 +9,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
+from sim import geometry as geo
 from slam.lines import Line
 from slam.localizer import (
     Localizer,
@@ -169,3 +170,29 @@ def test_a_door_approach_pose_fix_is_fused_or_relocalises_the_whole_pose(robot):
     assert kind == "relocalised" and text.endswith("failed the gate (60 cm off): re-localised")
     np.testing.assert_allclose(loc.ekf.pose, far)
     np.testing.assert_allclose(loc.ekf.cov, R)
+
+
+def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
+    # Along the west wall of the small room, then away from it: the buffer keeps the wall's
+    # returns for 3 m of travel, so its line is still extracted 2-3 m behind the robot, out
+    # of the sonars' reach (1 m from a ring 0.21 m from the base point).
+    from sim.simulator import Simulator
+    from slam.config import RunConfig
+
+    w2f = geo.inverse(small_room.f0_pose)
+    start = np.array([0.45, 0.5, math.pi / 2])
+    north, turn = np.array([3.0, 3.0]), np.array([2.0, -2.0])
+    fused = {}
+    for gate in (None, 1.6):
+        sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
+        frame = sim.reset()
+        cfg = LocalizerConfig(update_max_range_m=gate, line_map="scene")
+        loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
+        fused[gate] = []
+        for cmd in [north] * 172 + [turn] * 27 + [north] * 172:
+            out = loc.step(frame.wheel_angles, frame.sonar_ranges)
+            fused[gate] += [line.r for line, _ in out.fused or []]
+            frame = sim.step(cmd)
+        assert sim.collisions == 0 and frame.true_pose[0] > 2.5  # it drove east, away
+    assert max(fused[None]) > 2.5  # the remembered wall, fused without the gate
+    assert fused[1.6] and max(fused[1.6]) <= 1.6
