@@ -46,7 +46,7 @@ class DWAConfig(StrictModel):
     replan_s: float = Field(1.0, gt=0, description="navigation function refresh period")
     handover_m: float = Field(0.8, gt=0, description="posture controller takes over within")
     coastal_weight: float = Field(
-        5.0,
+        2.0,
         ge=0,
         description="extra cost per metre and per metre beyond coastal_range_m from every "
         "known wall (0: shortest paths)",
