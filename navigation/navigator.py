@@ -156,13 +156,19 @@ class Task:
 
 
 class _Escape:
-    """Back off (if the rear is clear), then turn in place towards the freer side."""
+    """Back off (if the rear is clear), then turn in place towards the freer side. A turn the
+    pose does not follow (something the sonars missed, such as a thin door leaf, blocks the
+    body: the wheels stall) is tried the other way once, then given up."""
+
+    STALL_S = 1.0  # turning this long ...
+    STALL_RAD = 0.05  # ... by less than this is a blocked turn
 
     def __init__(self, ranges: np.ndarray, back: bool):
         left = np.nan_to_num(ranges[[0, 1, 2, 13, 14, 15]], posinf=1.5).sum()
         right = np.nan_to_num(ranges[[5, 6, 7, 8, 9, 10]], posinf=1.5).sum()
         self.turn = ScanTurn((math.pi / 2) * (1 if left >= right else -1), omega=0.8)
         self.back_left = 1.0 if back else 0.0  # seconds of backing off
+        self._turning_s, self._turned, self._last, self._reversed = 0.0, 0.0, None, False
 
     def update(self, pose, ranges, t, dt) -> Output:
         if self.back_left > 0:
@@ -171,6 +177,17 @@ class _Escape:
             if rear > 0.35:
                 return Output(-0.15, 0.0)
             self.back_left = 0.0
+        if self._last is not None:
+            self._turned += abs(geo.wrap_angle(float(pose[2]) - self._last))
+        self._last = float(pose[2])
+        if self._turning_s >= self.STALL_S:
+            if self._turned < self.STALL_RAD:
+                if self._reversed:
+                    return Output(0.0, 0.0, True, [("escape_blocked", "escape turn blocked")])
+                self.turn = ScanTurn(-self.turn.sign * math.pi / 2, omega=0.8)
+                self._reversed = True
+            self._turning_s, self._turned = 0.0, 0.0
+        self._turning_s += dt
         return self.turn.update(pose, ranges, t)
 
 
@@ -363,7 +380,8 @@ class Navigator:
             if not o.done:
                 return self._command(o.v, o.omega, math.nan, "escape")
             self._escape = None
-            events.append(Event(t, "escaped", "escape manoeuvre done, resuming"))
+            how = "blocked both ways" if o.events else "done"
+            events.append(Event(t, "escaped", f"escape manoeuvre {how}, resuming"))
             self._best_progress, self._progress_t = math.inf, t
         if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):
             return self._goto(pose, ranges, t, events)
