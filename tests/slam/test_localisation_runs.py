@@ -18,7 +18,9 @@ def test_ekf_drives_the_small_room_mission():
         m = result.metrics()
         loc = m["localisation"]
         assert m["goals_reached"] == m["goals_total"] and m["collisions"] == 0
-        assert loc["line_updates"] > 5
+        # 5-6 lines fused on this short mission (12-13 before walls out of reach were left
+        # out, with the same ATE).
+        assert loc["line_updates"] >= 4
         assert loc["ekf_ate_rmse_m"] < 0.05
         ratios.append(loc["ekf_ate_rmse_m"] / loc["odometry_ate_rmse_m"])
         ok = np.all(np.isfinite(result.ekf_cov), axis=(1, 2))

@@ -17,7 +17,8 @@ def test_small_room_map_and_pose_graph():
         loc = result.metrics()["localisation"]
         q = m["map_quality"]
         assert m["map_from"] == "graph"
-        assert m["graph"]["keyframes"] > 20 and m["graph"]["line_factors"] > 5
+        # 5-6 line factors (the EKF's fused lines; 12-13 before walls out of reach were left out)
+        assert m["graph"]["keyframes"] > 20 and m["graph"]["line_factors"] >= 4
         assert m["graph_ate_rmse_m"] < 0.05
         graph_ate.append(m["graph_ate_rmse_m"] / loc["ekf_ate_rmse_m"])
         # The map from the smoothed poses is close to the one from the true poses.
