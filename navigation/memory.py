@@ -70,9 +70,8 @@ class EchoMemory:
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
         """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon
         (row by row)."""
-        times = self.confirmed if self.min_hits == 2 else self.stamp
         return _near(
-            times, t - self.horizon_s, float(xy[0]), float(xy[1]), radius,
+            self._times(), t - self.horizon_s, float(xy[0]), float(xy[1]), radius,
             self.origin[0], self.origin[1], self.cell,
         )  # fmt: skip
 
@@ -81,11 +80,14 @@ class EchoMemory:
         return self._recent(t, np.s_[:, :])
 
     def _recent(self, t: float, window) -> np.ndarray:
-        """Cells with an echo within the horizon (with ``min_hits`` 2, an echo confirmed by
-        another reading less than ``confirm_s`` earlier: a false echo is not an obstacle)."""
-        if self.min_hits == 2:
-            return self.confirmed[window] >= t - self.horizon_s
-        return self.stamp[window] >= t - self.horizon_s
+        """Cells with an echo within the horizon."""
+        return self._times()[window] >= t - self.horizon_s
+
+    def _times(self) -> np.ndarray:
+        """When each cell last counted as an obstacle: its last echo, or with ``min_hits`` 2
+        its last echo confirmed by another reading less than ``confirm_s`` earlier (a false
+        echo is not an obstacle)."""
+        return self.confirmed if self.min_hits == 2 else self.stamp
 
 
 @numba.njit(cache=True, nogil=True)

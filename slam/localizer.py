@@ -109,13 +109,13 @@ class LocalizerConfig(StrictModel):
         ge=0,
         description="... and this length (short lines are furniture, easily mistaken for walls)",
     )
-    update_max_range_m: float | None = Field(
-        1.6,
-        gt=0,
-        description="... and must pass within this of the robot (None: any distance): a wall "
-        "beyond the sonars' reach (1 m from a ring 0.21 m from the base point) is only the "
-        "buffer's memory of it, fused before, and its old returns, bent by the odometry since, "
-        "turned the heading by degrees",
+    update_reach_margin_m: float | None = Field(
+        0.6,
+        ge=0,
+        description="... and must pass within the sonars' reach plus this of the base point "
+        "(None: any distance; the ring is 0.21 m from it, the rest is for the fit's error): a "
+        "wall out of reach is only the buffer's memory of it, fused before, and its old "
+        "returns, bent by the odometry since, turned the heading by degrees",
     )
     reuse_exponent: float = Field(0.5, ge=0, le=1, description="R is inflated by reuse^this")
     map_add_min_points: int = Field(60, ge=2)
@@ -353,12 +353,14 @@ class Localizer:
             recency = [float(np.mean(bp.order[s.indices])) for s in segs]
             self._look_for_f0(lines, recency, out)
             return
+        margin = self.cfg.update_reach_margin_m
+        reach = math.inf if margin is None else self.sonar_range_m + margin
         keep = [
             i
             for i, ln in enumerate(lines)
             if ln.n_points >= self.cfg.update_min_points
             and ln.length >= self.cfg.update_min_length_m
-            and (self.cfg.update_max_range_m is None or ln.r <= self.cfg.update_max_range_m)
+            and ln.r <= reach
         ]
         lines = [lines[i] for i in keep]
         fresh = set(range(len(lines)))  # the lines the divergence test looks at

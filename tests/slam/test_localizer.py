@@ -183,16 +183,16 @@ def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
     start = np.array([0.45, 0.5, math.pi / 2])
     north, turn = np.array([3.0, 3.0]), np.array([2.0, -2.0])
     fused = {}
-    for gate in (None, 1.6):
+    for margin in (None, 0.6):
         sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
         frame = sim.reset()
-        cfg = LocalizerConfig(update_max_range_m=gate, line_map="scene")
+        cfg = LocalizerConfig(update_reach_margin_m=margin, line_map="scene")
         loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
-        fused[gate] = []
+        fused[margin] = []
         for cmd in [north] * 172 + [turn] * 27 + [north] * 172:
             out = loc.step(frame.wheel_angles, frame.sonar_ranges)
-            fused[gate] += [line.r for line, _ in out.fused or []]
+            fused[margin] += [line.r for line, _ in out.fused or []]
             frame = sim.step(cmd)
         assert sim.collisions == 0 and frame.true_pose[0] > 2.5  # it drove east, away
     assert max(fused[None]) > 2.5  # the remembered wall, fused without the gate
-    assert fused[1.6] and max(fused[1.6]) <= 1.6
+    assert fused[0.6] and max(fused[0.6]) <= 1.0 + 0.6
