@@ -133,6 +133,8 @@ def _dijkstra(blocked, cell_cost, r0, c0, steps, lengths, blocked_cost):
     for e in range(steps.shape[0]):
         off[e] = steps[e, 0] * W + steps[e, 1]
     heap = np.empty(rows * cols, dtype=np.int64)
+    # Each slot's distance beside its cell (a copy of dist[heap[k]]): the sifts compare
+    # neighbouring slots without a second indirection (2.47 -> 2.20 ms a plan).
     hd = np.empty(rows * cols)
     src = (r0 + 1) * W + c0 + 1
     dist[src] = 0.0
