@@ -12,8 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navigation.doorfix import DoorModel
-from sim import geometry as geo
+from navigation.doorfix import DoorModel, pose_fix
 from sim.geometry import wrap_angle
 
 # Sonar indices of the P3-DX ring (0-based): side pairs at +/-90 deg, front, diagonals.
@@ -293,17 +292,14 @@ class DoorPass:
         if not near or 3 * len(self._hist) < self._window or self._wait > 0:
             return None
         frames = np.array([h[0] for h in self._hist])
-        rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
-        guess = geo.compose(geo.inverse(self.door_pose), pose)
-        loc = self.model.locate(rel, np.array([h[1] for h in self._hist]), guess)
-        if loc is None:
+        fix = pose_fix(
+            self.model, self.door_pose, frames, np.array([h[1] for h in self._hist]), pose
+        )
+        if fix is None:
             self._wait = self._window // 3
             return None
         self._located = self._check_lateral = True
-        fixed = geo.compose(self.door_pose, np.array([loc.u, loc.w, loc.psi]))
-        J = np.eye(3)
-        J[:2, :2] = np.column_stack([self.normal, [-self.normal[1], self.normal[0]]])
-        return fixed, J @ np.diag([0.05**2, 0.025**2, math.radians(1.5) ** 2]) @ J.T
+        return fix
 
     def _blocked(self, along: float, ranges: np.ndarray) -> str | None:
         """Why the crossing cannot go on before the doorway (None if it can): an echo closer

@@ -42,7 +42,8 @@ class DoorLocation:
 class DoorModel:
     """The approach side of a doorway for the sonar ring: the wall face on both sides of the
     opening (``wall_m`` of it), the posts' inner faces and any open leaf, in the door
-    frame."""
+    frame. With ``all_around``, a place instead (a goal's surroundings): the scene's faces
+    on every side, read by every sonar."""
 
     def __init__(
         self,
@@ -54,6 +55,7 @@ class DoorModel:
         leaves: tuple[np.ndarray, ...] = (),
         sigma_m: float = 0.02,
         faces: np.ndarray | None = None,
+        all_around: bool = False,
     ):
         """``leaves``: the door's open leaves, polygons (N, 2) in the door frame;
         ``sigma_m``: the spread of a reading about the model's (noise and modelling);
@@ -61,12 +63,15 @@ class DoorModel:
         scene's own faces around the doorway, used instead of the doorway alone (of them only
         those an approaching robot can see: in front of the opening's far side, facing it)."""
         self.sigma_m = sigma_m
+        self.all_around = all_around
         h, w = 0.5 * depth, 0.5 * width
         keep = None
         if faces is not None:
             faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
             front = np.minimum(faces[:, 0, 0], faces[:, 1, 0]) < h
             keep = front & (faces[:, 2, 0] < 0.5)  # not the far side's faces (normal +x)
+            if all_around:
+                keep = np.ones(len(faces), dtype=bool)
         if keep is not None and keep.any():
             a, b, n = faces[keep, 0], faces[keep, 1], faces[keep, 2]
         else:  # the doorway alone (also when the scene has nothing on this side)
@@ -84,7 +89,8 @@ class DoorModel:
         mounts = np.asarray(mounts, dtype=float)
         # Only the sonars that face the door from its approach side (|yaw| <= 90 deg) can see
         # the model; the others would read inf at every candidate.
-        self.sonars = np.nonzero(np.cos(mounts[:, 2]) > -1e-9)[0]
+        facing = np.cos(mounts[:, 2]) > -1e-9
+        self.sonars = np.arange(len(mounts)) if all_around else np.nonzero(facing)[0]
         self._mounts = np.ascontiguousarray(mounts[self.sonars])
 
     def predict(self, poses: np.ndarray) -> np.ndarray:
@@ -123,20 +129,28 @@ class DoorModel:
         ranges: np.ndarray,
         guess: np.ndarray,
         half: tuple[float, float, float] = (1.0, 0.45, math.radians(10.0)),
-        step: tuple[float, float, float] = (0.05, 0.03, math.radians(2.0)),
+        step: tuple[float, float, float] | None = None,
         ambiguous_m: float = 0.08,
         ambiguity: float = 0.05,
         min_explained: float = 0.7,
         min_echoes: int = 20,
+        edge_steps: float = 0.5,
     ) -> DoorLocation | None:
         """The last reading's pose (u, w, psi) in the door frame, searched within ``half``
-        of ``guess`` on a grid of ``step``, then on a grid of a third of that around the best.
+        of ``guess`` on a grid of ``step`` (default 5 cm along, 3 cm across, 2 deg; a place
+        model 5 cm both ways), then on a grid of a third of that around the best.
         ``rel`` (K, 3): each reading's pose in the frame of the last one's; ``ranges``
-        (K, S). None when the best coarse pose is on the edge of the search, when ambiguous
-        (a pose ``ambiguous_m`` or more across within ``ambiguity`` of the best cost), when
+        (K, S). None when the best coarse pose is on the edge of the search (within
+        ``edge_steps`` coarse steps of it), when ambiguous
+        (a pose ``ambiguous_m`` or more across, or away in any direction for a place model,
+        within ``ambiguity`` of the best cost), when
         fewer than ``min_echoes`` echoes were read, or when the model explains fewer than
         ``min_explained`` of them at the best pose (the doorway is not where the guess says,
         or something stands in it)."""
+        if np.isfinite(ranges[:, self.sonars]).sum() < min_echoes:
+            return None  # refused below anyway: not worth the search
+        if step is None:
+            step = (0.05, 0.05 if self.all_around else 0.03, math.radians(2.0))
         guess, half, step = (np.asarray(x, dtype=float) for x in (guess, half, step))
         axes = [g + np.arange(-h, h + 1e-9, d) for g, h, d in zip(guess, half, step, strict=True)]
         cands = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -145,9 +159,12 @@ class DoorModel:
         # are cut short.
         coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1], bound=1.0 + ambiguity)
         best = cands[int(np.argmin(coarse))]
-        if np.any(np.abs(best - guess) > half - 0.5 * step):
+        if np.any(np.abs(best - guess) > half - edge_steps * step):
             return None  # on the edge of the search: the minimum may lie beyond it
-        far = np.abs(cands[:, 1] - best[1]) >= ambiguous_m
+        if self.all_around:
+            far = np.hypot(*(cands[:, :2] - best[:2]).T) >= ambiguous_m
+        else:
+            far = np.abs(cands[:, 1] - best[1]) >= ambiguous_m
         near_best = coarse[~far].min()
         if far.any() and coarse[far].min() <= near_best * (1.0 + ambiguity):
             return None
@@ -159,3 +176,35 @@ class DoorModel:
         if read < min_echoes or ok < min_explained * read:
             return None
         return DoorLocation(*(float(x) for x in fine[k]))
+
+
+# The approach fix's 1-sigma: along the door's normal, across it, heading.
+FIX_SIGMA = (0.05, 0.025, math.radians(1.5))
+
+
+def pose_fix(
+    model: DoorModel,
+    door_pose: np.ndarray,
+    frames: np.ndarray,
+    ranges: np.ndarray,
+    pose: np.ndarray,
+    half: tuple[float, float, float] = (1.0, 0.45, math.radians(10.0)),
+    edge_steps: float = 0.5,
+    sigma: tuple[float, float, float] = FIX_SIGMA,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The approach fix from a window of readings: ``frames`` (K, 3) the poses they were
+    taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
+    estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
+    ``half`` and ``edge_steps`` as in ``DoorModel.locate``. Returns the last reading's pose and its
+    covariance (``sigma`` along the door's normal, across it and in heading) in the frame of
+    ``pose``, or None (``DoorModel.locate`` refused)."""
+    rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
+    guess = geo.compose(geo.inverse(door_pose), pose)
+    loc = model.locate(rel, ranges, guess, half, edge_steps=edge_steps)
+    if loc is None:
+        return None
+    fixed = geo.compose(door_pose, np.array([loc.u, loc.w, loc.psi]))
+    c, s = math.cos(door_pose[2]), math.sin(door_pose[2])
+    J = np.eye(3)
+    J[:2, :2] = [[c, -s], [s, c]]  # columns: the normal, its left
+    return fixed, J @ np.diag(np.square(sigma)) @ J.T

@@ -16,6 +16,7 @@ at most ``max_escapes`` times before the goal is given up.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -24,7 +25,7 @@ from pydantic import Field
 
 from navigation.behaviours import ApproachWall, DoorPass, Output, ScanTurn, WallFollow
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
-from navigation.doorfix import DoorModel
+from navigation.doorfix import DoorModel, pose_fix
 from navigation.dwa import DWAConfig, DynamicWindow
 from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
@@ -33,6 +34,11 @@ from sim import geometry as geo
 from sim.robot import RobotSpec
 from sim.sonar import SonarConfig
 from sim.strict import StrictModel
+
+# A place fix's 1-sigma (x and y in the place's frame, heading): the RMS error of 108 fixes on
+# 20 tours driven with the EKF (seeds 0-19; a goal's surroundings 8.1 cm and 3.9 deg, a
+# doorway's approach 4.9 cm and 3.0 deg).
+PLACE_FIX_SIGMA = (0.08, 0.08, math.radians(4.0))
 
 
 class NavigationConfig(StrictModel):
@@ -85,6 +91,23 @@ class NavigationConfig(StrictModel):
     )
     door_retries: int = Field(
         3, ge=0, description="times a blocked crossing backs off and tries again"
+    )
+    place_fix_m: float = Field(
+        2.0,
+        ge=0,
+        description="approach fixes also on the way to a doorway's staging pose (the goal "
+        "before a door step, the door step's approach) within this of the opening, and to a "
+        "goal within this of it (against the scene's faces within door_model_radius_m of the "
+        "goal), while the estimate is too uncertain for where it is going (0: only the door "
+        "pass's own, once it drives through). An estimate 30 cm off after the open room put a "
+        "staging pose beside an open leaf, a goal beside a plant, where the robot could not "
+        "get to",
+    )
+    place_fix_sigma_m: float = Field(
+        0.1,
+        gt=0,
+        description="... tried while the estimate's position std (its larger axis) exceeds "
+        "this; a pose given without a covariance (the oracle, dead reckoning) never asks",
     )
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
     confirm_steps: int = Field(
@@ -139,6 +162,9 @@ class NavCommand:
     events: list[Event] = field(default_factory=list)
     # Measured by the sonars at a doorway: ((x, y) or (x, y, theta), covariance).
     position_fix: tuple[np.ndarray, np.ndarray] | None = None
+    # The fix comes from a place fix (``place_fix_m``): a second one must confirm it before
+    # it may re-localise the estimate.
+    position_fix_confirm: bool = False
 
 
 @dataclass
@@ -153,6 +179,7 @@ class Task:
     scan_rad: float = 0.0
     wall: tuple[str, float, float, bool] | None = None  # side, distance, length, until corner
     approach_m: float = 0.0
+    faces: np.ndarray | None = None  # a goal's surroundings: the scene's faces near it (K, 3, 2)
 
 
 class _Escape:
@@ -242,6 +269,12 @@ class Navigator:
         self._odom: np.ndarray | None = None
         self._best_progress = math.inf
         self._progress_t = 0.0
+        # Approach fixes on the way (``_place_fix``): the last readings, the periods until the
+        # next try, the pose's covariance and the places' models with their frames.
+        self._place_hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=30)
+        self._place_wait = 0
+        self._pose_cov: np.ndarray | None = None
+        self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
 
     # ---------------------------------------------------------------------------------------
     @property
@@ -268,6 +301,7 @@ class Navigator:
         self._escape = None
         self._behaviour = None
         self._held = None
+        self._place_hist.clear()
         if self.done:
             n_ok = sum(o.status == "reached" for o in self.outcomes)
             events.append(
@@ -336,16 +370,23 @@ class Navigator:
 
     # ---------------------------------------------------------------------------------------
     def update(
-        self, pose: np.ndarray, ranges: np.ndarray, t: float, odom_pose: np.ndarray | None = None
+        self,
+        pose: np.ndarray,
+        ranges: np.ndarray,
+        t: float,
+        odom_pose: np.ndarray | None = None,
+        pose_cov: np.ndarray | None = None,
     ) -> NavCommand:
         """One control period. ``odom_pose``: dead reckoning in the frame of ``pose`` (it
         drifts but never jumps). With it, the door passes' approach fixes take the shape of
         their windows from it, and with ``memory_frame: odometry`` the echo memory is kept in
         its frame and brought into the pose's frame when used, so that a correction of the
         estimate moves every remembered echo with the robot instead of leaving them where the
-        old estimate put them."""
+        old estimate put them. ``pose_cov``: the estimate's covariance (3 x 3), when it has
+        one; an uncertain estimate asks for approach fixes on the way to a doorway."""
         self._k += 1
         self._odom = odom_pose
+        self._pose_cov = pose_cov
         if odom_pose is None or self.cfg.memory_frame == "pose":
             self._mem_pose, self._mem_to_pose = pose, None
         else:
@@ -475,7 +516,86 @@ class Navigator:
             cmd = self._command(ref.v, ref.omega, ref.rho, "posture")
         if self._check_stuck(progress, ranges, t, events):
             return None
+        cmd.position_fix = self._place_fix(pose, ranges)
+        cmd.position_fix_confirm = cmd.position_fix is not None
         return cmd
+
+    def _place(self, pose: np.ndarray) -> tuple[DoorModel, np.ndarray] | None:
+        """The model the robot can be located against on its way, with its frame: the doorway
+        ahead on the way to its staging pose (the door step's approach, or the goal before a
+        door step), once within ``place_fix_m`` of the opening and before it; else the goal's
+        surroundings within ``place_fix_m`` of the goal. None: nothing to locate against."""
+        task = self.current
+        nxt = self.tasks[self.index + 1] if self.index + 1 < len(self.tasks) else None
+        radius = self.cfg.place_fix_m
+        door = side = None
+        if task.kind == "door" and isinstance(self._behaviour, DoorPass):
+            door, side = task.door, self._behaviour.staging[:2]
+        elif task.kind == "goal" and nxt is not None and nxt.kind == "door":
+            door, side = nxt.door, task.pose[:2]
+        if door is not None:
+            centre = door.opening.mean(axis=0)
+            along = door.opening[1] - door.opening[0]
+            normal = np.array([along[1], -along[0]]) / np.linalg.norm(along)
+            flip = bool(normal @ (side - centre) > 0)
+            if flip:
+                normal = -normal  # from the approach side through the doorway
+            rel = pose[:2] - centre
+            if np.hypot(*rel) > radius or rel @ normal > -0.5 * door.depth:
+                return None
+            key = ("door", door.name, flip)
+            if key not in self._place_models:
+                door_pose = np.array([*centre, math.atan2(normal[1], normal[0])])
+                self._place_models[key] = (self._door_model(door, door_pose), door_pose)
+        elif task.kind == "goal" and task.faces is not None and len(task.faces):
+            if np.hypot(*(pose[:2] - task.pose[:2])) > radius:
+                return None
+            key = ("goal", self.index)
+            if key not in self._place_models:
+                faces = geo.transform_faces(geo.inverse(task.pose), task.faces)
+                mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
+                model = DoorModel(0.0, 0.0, self.sonar, mounts, faces=faces, all_around=True)
+                self._place_models[key] = (model, task.pose)
+        else:
+            return None
+        model, frame = self._place_models[key]
+        return None if model is None else (model, frame)
+
+    def _place_fix(self, pose: np.ndarray, ranges: np.ndarray):
+        """An approach fix on the way (``place_fix_m``, ``_place``): the last 30 readings
+        against the place's model, while the estimate's position std exceeds
+        ``place_fix_sigma_m``, searched within 3 sigma of the estimate (at most the door
+        pass's search); then again a window later. Returns (pose, covariance) or None."""
+        if self.cfg.place_fix_m <= 0 or not self.cfg.door_approach_fix or self.sonar is None:
+            return None
+        self._place_hist.append(
+            ((pose if self._odom is None else self._odom).copy(), ranges.copy())
+        )
+        self._place_wait -= 1
+        if (
+            self._pose_cov is None
+            or self._place_wait > 0
+            or len(self._place_hist) < self._place_hist.maxlen
+        ):
+            return None
+        sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
+        if sd <= self.cfg.place_fix_sigma_m:
+            return None
+        place = self._place(pose)
+        if place is None:
+            return None
+        model, frame = place
+        across = 1.0 if model.all_around else 0.45
+        sd_th = math.sqrt(self._pose_cov[2, 2])
+        half = (min(1.0, 3.0 * sd), min(across, 3.0 * sd), min(math.radians(10.0), 3.0 * sd_th))
+        frames = np.array([h[0] for h in self._place_hist])
+        ranges_k = np.array([h[1] for h in self._place_hist])
+        # A pose found next to the edge of the search is refused (far from the place, its
+        # readings also fit a pose turned by the search's half-width, where the true one lies
+        # beyond it).
+        fix = pose_fix(model, frame, frames, ranges_k, pose, half, 1.5, PLACE_FIX_SIGMA)
+        self._place_wait = self._place_hist.maxlen
+        return fix
 
     def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:
         """The approach fix's model of ``door`` seen from the side ``door_pose`` (the door

@@ -156,6 +156,16 @@ class LocalizerConfig(StrictModel):
     pose_fix_gate: float = Field(
         16.27, gt=0, description="chi-square gate of a door approach's pose fix, 3 dof (99.9 %)"
     )
+    fix_confirm_readings: int = Field(
+        100,
+        ge=1,
+        description="a place fix (navigation.place_fix_m) that fails the gate re-localises only "
+        "if the one before it, at most this many readings older, failed it too and agrees",
+    )
+    fix_confirm_m: float = Field(
+        0.1, gt=0, description="... within this (carried over by the odometry since)"
+    )
+    fix_confirm_deg: float = Field(5.0, gt=0, description="... and this in heading")
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -265,6 +275,9 @@ class Localizer:
         self.lost = False  # a divergence was detected and nothing has fitted since
         self._offsets: list[float] = []  # while lost: the lines' common offset from the axes
         self.heading_relocalisations = 0
+        # An unconfirmed fix that failed the gate: (pose in F0, covariance, odometry pose,
+        # reading count).
+        self._pending_fix: tuple[np.ndarray, np.ndarray, np.ndarray, int] | None = None
         # The map the heading re-localisation is checked against (the pipeline's online grid),
         # and its cells next to occupied ones as they were 10-20 s ago: the newest returns were
         # mapped with the doubtful pose.
@@ -475,23 +488,35 @@ class Localizer:
             )
         )
 
-    def position_fix(self, z: np.ndarray, cov: np.ndarray) -> tuple[str, str]:
+    def position_fix(
+        self, z: np.ndarray, cov: np.ndarray, confirm: bool = False
+    ) -> tuple[str, str]:
         """Fuse a measured position of the base point in F0 (a door passage), or a measured
-        pose (a door approach); returns what happened (``fused`` or ``relocalised``) and a
-        line for the event log. The measurement is unambiguous (the robot is at that
-        doorway), so one that fails the gate means the filter has drifted beyond its
-        covariance: it then re-localises, taking the pose, or the position with the heading
-        kept but its variance widened to ``relocalise_sigma_deg`` so that the next walls can
-        correct it."""
+        pose (a door approach); returns what happened (``fused``, ``relocalised`` or
+        ``refused``) and a line for the event log. The measurement is unambiguous (the robot
+        is at that doorway), so one that fails the gate means the filter has drifted beyond
+        its covariance: it then re-localises, taking the pose, or the position with the
+        heading kept but its variance widened to ``relocalise_sigma_deg`` so that the next
+        walls can correct it. With ``confirm`` (a pose fix from less telling surroundings) a
+        fix that fails the gate re-localises only when the one before it also failed and,
+        carried over by the odometry since, agrees with it (taken at most
+        ``fix_confirm_readings`` before); else it is refused and kept for the next."""
         z = np.asarray(z, dtype=float)
         pose = len(z) == 3
         gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
         nis = self.ekf.update_position(z, cov, gate)
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
-        what = "door approach fix" if pose else "door fix"
+        what = ("place fix" if confirm else "door approach fix") if pose else "door fix"
         if nis is not None:
+            self._pending_fix = None
             return "fused", f"{what} at {where} fused (NIS {nis:.1f})"
         off = float(np.hypot(*(z[:2] - self.ekf.pose[:2])))
+        if confirm:
+            prev = self._pending_fix
+            self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
+            if prev is None or not self._fixes_agree(prev, z):
+                return "refused", f"{what} at {where} failed the gate ({100 * off:.0f} cm off)"
+            self._pending_fix = None
         self.ekf.relocalise_position(z, cov)
         self.lost, self._misses = False, 0
         if pose:
@@ -507,6 +532,21 @@ class Localizer:
             "relocalised",
             f"{what} at {where} failed the gate ({100 * off:.0f} cm off): re-localised, "
             "heading variance widened",
+        )
+
+    def _fixes_agree(self, prev: tuple, z: np.ndarray) -> bool:
+        """Whether the pose fix ``prev`` (F0 pose, covariance, odometry pose and reading count
+        then), no older than ``fix_confirm_readings`` and moved by the odometry since, lies
+        within ``fix_confirm_m`` and ``fix_confirm_deg`` of ``z``. (Not by the covariances:
+        a place fix's is its RMS error, which its few wrong ones, 10-24 cm off, make wide.)"""
+        z0, _, odom0, k0 = prev
+        if self._k - k0 > self.cfg.fix_confirm_readings:
+            return False
+        moved = geo.compose(z0, geo.compose(geo.inverse(odom0), self.odometry.pose))
+        return bool(
+            np.hypot(*(z[:2] - moved[:2])) <= self.cfg.fix_confirm_m
+            and abs(geo.wrap_angle(float(z[2] - moved[2])))
+            <= math.radians(self.cfg.fix_confirm_deg)
         )
 
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:

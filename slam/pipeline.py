@@ -119,6 +119,7 @@ class RunResult:
             out["line_updates"] = len(self.nis)
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
+            out["place_fixes_refused"] = self.door_fixes.get("refused", 0)
             out["divergences"] = self.divergences
             out["heading_relocalisations"] = self.heading_relocalisations
         return _clean(out, 5)
@@ -252,14 +253,20 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
     tasks = []
     for step in steps:
         if isinstance(step, GoalStep):
+            pose = scene.scene.goal(step.goal).as_array()
+            faces = None  # the goal's surroundings, for approach fixes on the way to it
+            if nav.door_model == "scene":
+                centre = geo.compose(scene.f0_pose, pose)[:2]
+                faces = scene.faces_near(centre, nav.door_model_radius_m, scene.f0_pose)
             tasks.append(
                 Task(
                     "goal",
                     step.goal,
-                    pose=scene.scene.goal(step.goal).as_array(),
+                    pose=pose,
                     tol_m=step.tolerance_m,
                     tol_deg=step.tolerance_deg,
                     timeout_s=step.timeout_s or nav.goal_timeout_s,
+                    faces=faces,
                 )
             )
         elif isinstance(step, DoorStep):
@@ -371,7 +378,7 @@ def run(
     cmds = np.zeros((n_max + 1, 2))
     ranges = np.zeros((n_max + 1, cfg.robot.n_sonars))
     nis: list[float] = []
-    door_fixes = {"fused": 0, "relocalised": 0}
+    door_fixes = {"fused": 0, "relocalised": 0, "refused": 0}
     f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
     frame = sim.reset()
@@ -418,12 +425,13 @@ def run(
                     navigator.set_known_walls(walls)
             odom_f0_now = geo.compose(localizer.f0_from_odom, est.odom_pose)
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
-            command = navigator.update(pose, sonar, frame.t, odom_f0_now)
+            cov = est.cov_f0 if source == "ekf" else None
+            command = navigator.update(pose, sonar, frame.t, odom_f0_now, cov)
             done = navigator.done
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
                 fix = command.position_fix
-                kind, text = localizer.position_fix(*fix)
+                kind, text = localizer.position_fix(*fix, confirm=command.position_fix_confirm)
                 door_fixes[kind] += 1
                 logger.event(f"t={frame.t:.2f} s: {text}")
                 est.pose_f0, est.cov_f0 = localizer.ekf.pose, localizer.ekf.cov

@@ -10,6 +10,8 @@ import pytest
 
 from navigation.behaviours import DoorPass
 from navigation.doorfix import DoorModel
+from navigation.navigator import NavigationConfig, Navigator, Task
+from navigation.posture import PostureConfig
 from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
 
@@ -191,3 +193,45 @@ def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot
     for k in range(10):
         out = door.cross(pose + np.array([0.0, 0.0125 * (k + 1), 0.0]), spike)
     assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
+
+
+def _goal_run(advrob, robot, cov, steps=45):
+    """The navigator heading for ghost_default (0.8 m from the partition, beside a plant),
+    its estimate 25 cm and 4 deg off while the robot creeps towards the goal: the first
+    command with a fix and the true pose then (None, None: no fix)."""
+    f0 = advrob.f0_pose
+    goal = geo.compose(f0, advrob.scene.goal("ghost_default").as_array())
+    faces = advrob.faces_near(goal[:2], 2.0, np.zeros(3))
+    tasks = [Task("goal", "ghost_default", pose=goal, faces=faces)]
+    nav = Navigator(
+        tasks, robot, PostureConfig(), NavigationConfig(), advrob.bounds, 0.05, sonar=SONAR
+    )
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
+    offset = np.array([0.2, -0.15, math.radians(4.0)])
+    rng = np.random.default_rng(3)
+    for k in range(steps):
+        true = _drive(true, 0.1, 0.0)
+        ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
+        cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov)
+        if cmd.position_fix is not None:
+            return cmd, true
+    return None, None
+
+
+def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
+    """A goal beside a plant and the partition: with an uncertain estimate the navigator
+    matches the last 30 readings against the scene's faces around the goal and returns the
+    pose, to be confirmed before it may re-localise; an estimate without a covariance (the
+    oracle) never asks."""
+    cov = np.diag([0.2**2, 0.2**2, math.radians(5.0) ** 2])
+    cmd, true = _goal_run(advrob, robot, cov)
+    assert cmd is not None and cmd.position_fix_confirm
+    z, R = cmd.position_fix
+    assert np.hypot(*(z[:2] - true[:2])) < 0.03
+    assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
+    assert np.sqrt(np.diag(R)) == pytest.approx([0.08, 0.08, math.radians(4.0)])
+    assert _goal_run(advrob, robot, None)[0] is None
+    confident = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])  # below place_fix_sigma_m
+    assert _goal_run(advrob, robot, confident)[0] is None

@@ -196,3 +196,33 @@ def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
         assert sim.collisions == 0 and frame.true_pose[0] > 2.5  # it drove east, away
     assert max(fused[None]) > 2.5  # the remembered wall, fused without the gate
     assert fused[0.6] and max(fused[0.6]) <= 1.0 + 0.6
+
+
+def test_a_place_fix_relocalises_only_when_a_second_one_agrees(robot):
+    """A place fix (``confirm``) that fails the gate is refused and kept; one that agrees
+    with it (carried over by the odometry since) re-localises; one that disagrees, or comes
+    too late, is refused and kept in its place."""
+    start = np.array([4.3, 1.2, -math.pi / 2])
+    cfg = LocalizerConfig()
+    loc = Localizer(robot, cfg, start_f0=start)
+    R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
+    far = start + np.array([0.6, 0.0, math.radians(12.0)])  # beyond the 3-dof gate
+    kind, text = loc.position_fix(far, R, confirm=True)
+    assert kind == "refused" and text.startswith("place fix at (4.900, 1.200, -78.0 deg)")
+    assert loc.ekf.pose == pytest.approx(start)
+    other = far + np.array([0.0, 0.4, 0.0])  # 40 cm from the first: no confirmation
+    assert loc.position_fix(other, R, confirm=True)[0] == "refused"
+    kind, _ = loc.position_fix(other + np.array([0.01, -0.01, 0.0]), R, confirm=True)
+    assert kind == "relocalised"
+    np.testing.assert_allclose(loc.ekf.pose, other + np.array([0.01, -0.01, 0.0]))
+    # Too old to confirm: the robot stands still, the same fix comes back after the window.
+    loc = Localizer(robot, cfg, start_f0=start)
+    assert loc.position_fix(far, R, confirm=True)[0] == "refused"
+    still = np.zeros(2)
+    for _ in range(cfg.fix_confirm_readings + 1):
+        loc.step(still, np.full(robot.n_sonars, np.inf))
+    assert loc.position_fix(far, R, confirm=True)[0] == "refused"
+    # A fix within the gate is fused either way.
+    assert (
+        loc.position_fix(loc.ekf.pose + np.array([0.02, 0.0, 0.0]), R, confirm=True)[0] == "fused"
+    )
