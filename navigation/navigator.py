@@ -587,6 +587,9 @@ class Navigator:
         model, frame = place
         across = 1.0 if model.all_around else 0.45
         sd_th = math.sqrt(self._pose_cov[2, 2])
+        # Below 1 deg of heading std the heading grid is one value, within the edge: refused.
+        # (A floor of 6 deg, which lets those through, made it worse: seeds 0-39 353/360 goals,
+        # a mean NEES of 6.1 on seeds 0-19, twice the searching.)
         half = (min(1.0, 3.0 * sd), min(across, 3.0 * sd), min(math.radians(10.0), 3.0 * sd_th))
         frames = np.array([h[0] for h in self._place_hist])
         ranges_k = np.array([h[1] for h in self._place_hist])
