@@ -195,9 +195,9 @@ def pose_fix(
     """The approach fix from a window of readings: ``frames`` (K, 3) the poses they were
     taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
     estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
-    ``half`` and ``edge_steps`` as in ``DoorModel.locate``. Returns the last reading's pose and its
-    covariance (``sigma`` along the door's normal, across it and in heading) in the frame of
-    ``pose``, or None (``DoorModel.locate`` refused)."""
+    ``half`` and ``edge_steps`` as in ``DoorModel.locate``. Returns the last reading's pose
+    and its covariance (``sigma`` along the door's normal, across it and in heading) in the
+    frame of ``pose``, or None (``DoorModel.locate`` refused)."""
     rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
     guess = geo.compose(geo.inverse(door_pose), pose)
     loc = model.locate(rel, ranges, guess, half, edge_steps=edge_steps)

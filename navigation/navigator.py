@@ -36,8 +36,9 @@ from sim.sonar import SonarConfig
 from sim.strict import StrictModel
 
 # A place fix's 1-sigma (x and y in the place's frame, heading): the RMS error of 108 fixes on
-# 20 tours driven with the EKF (seeds 0-19; a goal's surroundings 8.1 cm and 3.9 deg, a
-# doorway's approach 4.9 cm and 3.0 deg).
+# 20 tours driven with the EKF (seeds 0-19) searched over the door pass's whole window (a
+# goal's surroundings 8.1 cm and 3.9 deg, a doorway's approach 4.9 cm and 3.0 deg); searched
+# within 3 sigma as now, 65 fixes: 6.7 cm and 3.2 deg, 3.0 cm and 1.9 deg.
 PLACE_FIX_SIGMA = (0.08, 0.08, math.radians(4.0))
 
 
@@ -566,20 +567,19 @@ class Navigator:
         against the place's model, while the estimate's position std exceeds
         ``place_fix_sigma_m``, searched within 3 sigma of the estimate (at most the door
         pass's search); then again a window later. Returns (pose, covariance) or None."""
-        if self.cfg.place_fix_m <= 0 or not self.cfg.door_approach_fix or self.sonar is None:
+        cfg = self.cfg
+        if self._pose_cov is None or cfg.place_fix_m <= 0 or not cfg.door_approach_fix:
+            return None
+        if self.sonar is None:
             return None
         self._place_hist.append(
             ((pose if self._odom is None else self._odom).copy(), ranges.copy())
         )
         self._place_wait -= 1
-        if (
-            self._pose_cov is None
-            or self._place_wait > 0
-            or len(self._place_hist) < self._place_hist.maxlen
-        ):
+        if self._place_wait > 0 or len(self._place_hist) < self._place_hist.maxlen:
             return None
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
-        if sd <= self.cfg.place_fix_sigma_m:
+        if sd <= cfg.place_fix_sigma_m:
             return None
         place = self._place(pose)
         if place is None:

@@ -511,7 +511,7 @@ class Localizer:
             self._pending_fix = None
             return "fused", f"{what} at {where} fused (NIS {nis:.1f})"
         off = float(np.hypot(*(z[:2] - self.ekf.pose[:2])))
-        if confirm:
+        if confirm and pose:
             prev = self._pending_fix
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             if prev is None or not self._fixes_agree(prev, z):
