@@ -157,6 +157,18 @@ class Confirm:
         return self.count >= self.n
 
 
+def door_frame(opening: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The centre of a doorway's ``opening`` (its two ends) and its unit normal pointing from
+    the point ``side`` through the doorway."""
+    p0, p1 = np.asarray(opening, dtype=float)
+    center = 0.5 * (p0 + p1)
+    along = (p1 - p0) / np.linalg.norm(p1 - p0)
+    normal = np.array([-along[1], along[0]])
+    if float(normal @ (side - center)) > 0:
+        normal = -normal
+    return center, normal
+
+
 class DoorPass:
     """Cross a doorway: reach a staging pose in front of it, then drive through on its centre
     line, correcting the lateral error from the pose and, between the posts, from the side
@@ -189,14 +201,10 @@ class DoorPass:
         realign_m: float = 0.08,
         confirm_steps: int = 1,
     ):
-        p0, p1 = np.asarray(opening, dtype=float)
-        self.center = 0.5 * (p0 + p1)
-        along = (p1 - p0) / np.linalg.norm(p1 - p0)
-        normal = np.array([-along[1], along[0]])
-        if float(normal @ (pose[:2] - self.center)) > 0:
-            normal = -normal  # point from the robot's side through the doorway
+        self.center, normal = door_frame(opening, pose[:2])
         self.normal = normal
         self.heading = math.atan2(normal[1], normal[0])
+        p0, p1 = np.asarray(opening, dtype=float)
         self.width = float(np.linalg.norm(p1 - p0))
         self.staging = np.array([*(self.center - staging_m * normal), self.heading])
         self.exit_s = exit_m + 0.5 * depth

@@ -70,8 +70,7 @@ class DoorModel:
             faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
             front = np.minimum(faces[:, 0, 0], faces[:, 1, 0]) < h
             keep = front & (faces[:, 2, 0] < 0.5)  # not the far side's faces (normal +x)
-            if all_around:
-                keep = np.ones(len(faces), dtype=bool)
+            keep |= all_around
         if keep is not None and keep.any():
             a, b, n = faces[keep, 0], faces[keep, 1], faces[keep, 2]
         else:  # the doorway alone (also when the scene has nothing on this side)

@@ -23,7 +23,14 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from navigation.behaviours import ApproachWall, DoorPass, Output, ScanTurn, WallFollow
+from navigation.behaviours import (
+    ApproachWall,
+    DoorPass,
+    Output,
+    ScanTurn,
+    WallFollow,
+    door_frame,
+)
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
 from navigation.doorfix import DoorModel, pose_fix
 from navigation.dwa import DWAConfig, DynamicWindow
@@ -529,25 +536,20 @@ class Navigator:
         task = self.current
         nxt = self.tasks[self.index + 1] if self.index + 1 < len(self.tasks) else None
         radius = self.cfg.place_fix_m
-        door = side = None
         if task.kind == "door" and isinstance(self._behaviour, DoorPass):
-            door, side = task.door, self._behaviour.staging[:2]
-        elif task.kind == "goal" and nxt is not None and nxt.kind == "door":
-            door, side = nxt.door, task.pose[:2]
-        if door is not None:
-            centre = door.opening.mean(axis=0)
-            along = door.opening[1] - door.opening[0]
-            normal = np.array([along[1], -along[0]]) / np.linalg.norm(along)
-            flip = bool(normal @ (side - centre) > 0)
-            if flip:
-                normal = -normal  # from the approach side through the doorway
+            door = self._behaviour  # its own model, in its frame
+            _, along = door.lateral_error(pose)
+            near = np.hypot(*(pose[:2] - door.center)) <= radius and along <= -0.5 * door.depth
+            return (door.model, door.door_pose) if near and door.model is not None else None
+        if task.kind == "goal" and nxt is not None and nxt.kind == "door":
+            centre, normal = door_frame(nxt.door.opening, task.pose[:2])
             rel = pose[:2] - centre
-            if np.hypot(*rel) > radius or rel @ normal > -0.5 * door.depth:
+            if np.hypot(*rel) > radius or rel @ normal > -0.5 * nxt.door.depth:
                 return None
-            key = ("door", door.name, flip)
+            key = ("before door", self.index)
             if key not in self._place_models:
                 door_pose = np.array([*centre, math.atan2(normal[1], normal[0])])
-                self._place_models[key] = (self._door_model(door, door_pose), door_pose)
+                self._place_models[key] = (self._door_model(nxt.door, door_pose), door_pose)
         elif task.kind == "goal" and task.faces is not None and len(task.faces):
             if np.hypot(*(pose[:2] - task.pose[:2])) > radius:
                 return None
