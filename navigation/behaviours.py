@@ -310,16 +310,16 @@ class DoorPass:
         return fix
 
     def _blocked(self, along: float, ranges: np.ndarray) -> str | None:
-        """Why the crossing cannot go on before the doorway (None if it can): an echo closer
+        """Why the crossing cannot go on (None if it can): before the doorway an echo closer
         than ``blocked_m`` ahead for ``confirm_steps`` periods in a row (centred, the front
-        sonars see the posts no closer than half the opening), or ``stall_periods`` without
-        2 cm of progress along the centre line."""
+        sonars see the posts no closer than half the opening); anywhere, ``stall_periods``
+        without 2 cm of progress along the centre line (also between the posts by the
+        estimate: a robot that is not where its estimate says pushes against the wall)."""
         self._periods += 1
-        if along > -0.5 * self.depth:
-            return None  # between the posts: they are beside the robot, not ahead
-        near = float(np.min(ranges[list(FRONT)]))
-        if self._ahead(near < self.blocked_m):
-            return f"echo {near:.2f} m ahead before the doorway"
+        if along <= -0.5 * self.depth:  # between the posts they are beside it, not ahead
+            near = float(np.min(ranges[list(FRONT)]))
+            if self._ahead(near < self.blocked_m):
+                return f"echo {near:.2f} m ahead before the doorway"
         if self._progress is None or along > self._progress[0] + 0.02:
             self._progress = (along, self._periods)
         elif self._periods - self._progress[1] >= self._stall_periods:

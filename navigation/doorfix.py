@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 
 from sim import geometry as geo
 from sim.compiled import Segments
@@ -122,6 +123,17 @@ class DoorModel:
             ok = read & (np.abs(pred - meas) <= 3.0 * self.sigma_m)
         return int(ok.sum()), int(read.sum())
 
+    def _refine(self, centre, step, rel, ranges, all_costs: bool = False):
+        """The grid of a third of ``step`` within one ``step`` of ``centre``: (lowest cost,
+        its pose), or with ``all_costs`` (costs, candidates), exact only near the lowest."""
+        axes = [c + np.arange(-d, d + 1e-9, d / 3) for c, d in zip(centre, step, strict=True)]
+        fine = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        cost = self.costs(fine, rel, ranges, bound=1.0)
+        if all_costs:
+            return cost, fine
+        k = int(np.argmin(cost))
+        return float(cost[k]), fine[k]
+
     def locate(
         self,
         rel: np.ndarray,
@@ -134,6 +146,8 @@ class DoorModel:
         min_explained: float = 0.7,
         min_echoes: int = 20,
         edge_steps: float = 0.5,
+        minima: int = 1,
+        stride: int = 3,
     ) -> DoorLocation | None:
         """The last reading's pose (u, w, psi) in the door frame, searched within ``half``
         of ``guess`` on a grid of ``step`` (default 5 cm along, 3 cm across, 2 deg; a place
@@ -145,7 +159,11 @@ class DoorModel:
         within ``ambiguity`` of the best cost), when
         fewer than ``min_echoes`` echoes were read, or when the model explains fewer than
         ``min_explained`` of them at the best pose (the doorway is not where the guess says,
-        or something stands in it)."""
+        or something stands in it). With ``minima`` > 1 (a wide search, where the coarse
+        grid can miss the true pose's narrow basin: a sonar's reading jumps as a face leaves
+        its cone) the coarse grid's that many best local minima are each refined, and the
+        best refined one is taken and tested as above against the others. The coarse
+        search reads every ``stride``-th reading (the last one among them)."""
         if np.isfinite(ranges[:, self.sonars]).sum() < min_echoes:
             return None  # refused below anyway: not worth the search
         if step is None:
@@ -153,10 +171,23 @@ class DoorModel:
         guess, half, step = (np.asarray(x, dtype=float) for x in (guess, half, step))
         axes = [g + np.arange(-h, h + 1e-9, d) for g, h, d in zip(guess, half, step, strict=True)]
         cands = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        # The coarse grid on every third reading (the last one among them), the fine one on
-        # all. Only the minimum and the costs within (1 + ambiguity) of it decide: the others
-        # are cut short.
-        coarse = self.costs(cands, rel[::-3][::-1], ranges[::-3][::-1], bound=1.0 + ambiguity)
+        # The coarse grid on every stride-th reading (the last one among them), the fine one
+        # on all. Only the minimum and the costs within (1 + ambiguity) of it decide: the
+        # others are cut short (with minima, those beyond 3 times it: no lower local minimum
+        # is among them).
+        rel3, ranges3 = rel[::-stride][::-1], ranges[::-stride][::-1]
+        if minima > 1:
+            coarse = self.costs(cands, rel3, ranges3, bound=3.0)
+            shape = tuple(len(a) for a in axes)
+            grid = coarse.reshape(shape)
+            local = np.flatnonzero(grid == minimum_filter(grid, size=3, mode="nearest"))
+            local = local[np.argsort(coarse[local], kind="stable")[:minima]]
+            refined = [self._refine(cands[i], step, rel3, ranges3) for i in local]
+            costs = np.array([c for c, _ in refined])
+            cands = np.array([p for _, p in refined])
+            coarse = costs  # the tests below compare the refined minima
+        else:
+            coarse = self.costs(cands, rel3, ranges3, bound=1.0 + ambiguity)
         best = cands[int(np.argmin(coarse))]
         if np.any(np.abs(best - guess) > half - edge_steps * step):
             return None  # on the edge of the search: the minimum may lie beyond it
@@ -167,9 +198,7 @@ class DoorModel:
         near_best = coarse[~far].min()
         if far.any() and coarse[far].min() <= near_best * (1.0 + ambiguity):
             return None
-        fine_axes = [b + np.arange(-d, d + 1e-9, d / 3) for b, d in zip(best, step, strict=True)]
-        fine = np.stack(np.meshgrid(*fine_axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        cost = self.costs(fine, rel, ranges, bound=1.0)
+        cost, fine = self._refine(best, step, rel, ranges, all_costs=True)
         k = int(np.argmin(cost))
         ok, read = self.explained(fine[k], rel, ranges)
         if read < min_echoes or ok < min_explained * read:
@@ -190,16 +219,20 @@ def pose_fix(
     half: tuple[float, float, float] = (1.0, 0.45, math.radians(10.0)),
     edge_steps: float = 0.5,
     sigma: tuple[float, float, float] = FIX_SIGMA,
+    minima: int = 1,
+    stride: int = 3,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The approach fix from a window of readings: ``frames`` (K, 3) the poses they were
     taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
     estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
-    ``half`` and ``edge_steps`` as in ``DoorModel.locate``. Returns the last reading's pose
-    and its covariance (``sigma`` along the door's normal, across it and in heading) in the
-    frame of ``pose``, or None (``DoorModel.locate`` refused)."""
+    ``half``, ``edge_steps``, ``minima`` and ``stride`` as in ``DoorModel.locate``. Returns
+    the last reading's pose and its covariance (``sigma`` along the door's normal, across it
+    and in heading) in the frame of ``pose``, or None (``DoorModel.locate`` refused)."""
     rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
     guess = geo.compose(geo.inverse(door_pose), pose)
-    loc = model.locate(rel, ranges, guess, half, edge_steps=edge_steps)
+    loc = model.locate(
+        rel, ranges, guess, half, edge_steps=edge_steps, minima=minima, stride=stride
+    )
     if loc is None:
         return None
     fixed = geo.compose(door_pose, np.array([loc.u, loc.w, loc.psi]))

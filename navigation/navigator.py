@@ -117,6 +117,17 @@ class NavigationConfig(StrictModel):
         description="... tried while the estimate's position std (its larger axis) exceeds "
         "this; a pose given without a covariance (the oracle, dead reckoning) never asks",
     )
+    lost_fix_search_m: float = Field(
+        0.75,
+        ge=0,
+        description="while the localiser says it is lost (its lines fit no wall): place fixes "
+        "wherever the scene has faces within door_model_radius_m of the estimate, searched "
+        "this far either way (0: off; needs the scene's faces)",
+    )
+    lost_fix_search_deg: float = Field(25.0, gt=0, le=60, description="... and this in heading")
+    lost_fix_tries: int = Field(
+        20, ge=0, description="... at most this many times each time the localiser gets lost"
+    )
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
     confirm_steps: int = Field(
         1,
@@ -239,9 +250,12 @@ class Navigator:
         dt: float,
         cone_half_angle_rad: float = math.radians(15.0),
         sonar: SonarConfig | None = None,
+        scene_faces: np.ndarray | None = None,
     ):
         """``sonar``: the ring's model (range, cone, incidence), for the door passes'
-        approach fixes (none without it)."""
+        approach fixes (none without it). ``scene_faces``: every face (K, 3, 2: ends and
+        outward normal) the scene's sonars can see, in the pose's frame, for the fixes of a
+        lost estimate (none without them)."""
         self.robot = robot
         self.sonar = sonar
         self.cone_half_angle = (
@@ -282,6 +296,10 @@ class Navigator:
         self._place_hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=30)
         self._place_wait = 0
         self._pose_cov: np.ndarray | None = None
+        self._lost = False
+        self._lost_tries = 0  # lost fixes tried since the localiser got lost
+        self._place_k = -1  # the period the place fixes' window last took a reading
+        self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
         self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
 
     # ---------------------------------------------------------------------------------------
@@ -384,6 +402,7 @@ class Navigator:
         t: float,
         odom_pose: np.ndarray | None = None,
         pose_cov: np.ndarray | None = None,
+        lost: bool = False,
     ) -> NavCommand:
         """One control period. ``odom_pose``: dead reckoning in the frame of ``pose`` (it
         drifts but never jumps). With it, the door passes' approach fixes take the shape of
@@ -391,10 +410,14 @@ class Navigator:
         its frame and brought into the pose's frame when used, so that a correction of the
         estimate moves every remembered echo with the robot instead of leaving them where the
         old estimate put them. ``pose_cov``: the estimate's covariance (3 x 3), when it has
-        one; an uncertain estimate asks for approach fixes on the way to a doorway."""
+        one; an uncertain estimate asks for approach fixes on the way to a doorway. ``lost``:
+        the estimate's filter says it has lost track (``lost_fix_search_m``)."""
         self._k += 1
         self._odom = odom_pose
-        self._pose_cov = pose_cov
+        lost = lost and pose_cov is not None
+        if lost and not self._lost:
+            self._lost_tries = 0
+        self._pose_cov, self._lost = pose_cov, lost
         if odom_pose is None or self.cfg.memory_frame == "pose":
             self._mem_pose, self._mem_to_pose = pose, None
         else:
@@ -408,6 +431,14 @@ class Navigator:
             cmd = self._step(pose, ranges, t, events)
             if cmd is not None:
                 cmd.events = events
+                if self._lost_fixes() and self._place_k != self._k and cmd.position_fix is None:
+                    # Not on the way to a goal (door crossings, behaviours): the lost fixes
+                    # alone. (On the way, ``_place_fix`` tries them.)
+                    window = self._place_window(pose, ranges)
+                    if window is not None:
+                        self._place_wait = self._place_hist.maxlen
+                        cmd.position_fix = self._lost_fix(pose, *window)
+                        cmd.position_fix_confirm = cmd.position_fix is not None
                 return cmd
             self._start(t, pose, ranges, events)
         return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events)
@@ -572,14 +603,13 @@ class Navigator:
         cfg = self.cfg
         if self._pose_cov is None or cfg.place_fix_m <= 0 or not cfg.door_approach_fix:
             return None
-        if self.sonar is None:
+        window = self._place_window(pose, ranges)
+        if window is None:
             return None
-        self._place_hist.append(
-            ((pose if self._odom is None else self._odom).copy(), ranges.copy())
-        )
-        self._place_wait -= 1
-        if self._place_wait > 0 or len(self._place_hist) < self._place_hist.maxlen:
-            return None
+        frames, ranges_k = window
+        if self._lost_fixes():
+            self._place_wait = self._place_hist.maxlen
+            return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
         if sd <= cfg.place_fix_sigma_m:
             return None
@@ -593,14 +623,62 @@ class Navigator:
         # (A floor of 6 deg, which lets those through, made it worse: seeds 0-39 353/360 goals,
         # a mean NEES of 6.1 on seeds 0-19, twice the searching.)
         half = (min(1.0, 3.0 * sd), min(across, 3.0 * sd), min(math.radians(10.0), 3.0 * sd_th))
-        frames = np.array([h[0] for h in self._place_hist])
-        ranges_k = np.array([h[1] for h in self._place_hist])
         # A pose found next to the edge of the search is refused (far from the place, its
         # readings also fit a pose turned by the search's half-width, where the true one lies
         # beyond it).
         fix = pose_fix(model, frame, frames, ranges_k, pose, half, 1.5, PLACE_FIX_SIGMA)
         self._place_wait = self._place_hist.maxlen
         return fix
+
+    def _place_window(self, pose: np.ndarray, ranges: np.ndarray):
+        """The place fixes' window: this period's reading added; (frames, ranges) of the last
+        30 when a fix is due, else None."""
+        if self.sonar is None:
+            return None
+        self._place_k = self._k
+        self._place_hist.append(
+            ((pose if self._odom is None else self._odom).copy(), ranges.copy())
+        )
+        self._place_wait -= 1
+        if self._place_wait > 0 or len(self._place_hist) < self._place_hist.maxlen:
+            return None
+        return np.array([h[0] for h in self._place_hist]), np.array(
+            [h[1] for h in self._place_hist]
+        )
+
+    def _lost_fixes(self) -> bool:
+        """Whether a lost estimate is to be located wherever the scene has faces."""
+        return (
+            self._lost
+            and self._scene_faces is not None
+            and self.cfg.lost_fix_search_m > 0
+            and self.cfg.door_approach_fix
+            and self._lost_tries < self.cfg.lost_fix_tries
+        )
+
+    def _lost_fix(self, pose: np.ndarray, frames: np.ndarray, ranges: np.ndarray):
+        """A place fix for a lost estimate: the readings against the scene's faces within
+        ``door_model_radius_m`` of it, searched within ``lost_fix_search_m`` and
+        ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error)."""
+        cfg = self.cfg
+        faces = geo.transform_faces(geo.inverse(pose), self._scene_faces)
+        a, d = faces[:, 0], faces[:, 1] - faces[:, 0]
+        t = np.clip(-(a * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-12), 0.0, 1.0)
+        near = np.hypot(*(a + t[:, None] * d).T) < cfg.door_model_radius_m
+        if not near.any():
+            return None
+        mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
+        model = DoorModel(0.0, 0.0, self.sonar, mounts, faces=faces[near], all_around=True)
+        half_m = cfg.lost_fix_search_m
+        half = (half_m, half_m, math.radians(cfg.lost_fix_search_deg))
+        self._lost_tries += 1
+        # The wide search's coarse grid misses the true pose's narrow basin (a reading jumps
+        # as a face leaves its cone): its 8 best local minima are refined. On 382 windows of
+        # lost runs every 6th reading for the coarse grid did as well as every 3rd, in half
+        # the time (0.27 s a fix).
+        return pose_fix(
+            model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA, minima=8, stride=6
+        )
 
     def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:
         """The approach fix's model of ``door`` seen from the side ``door_pose`` (the door

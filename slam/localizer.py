@@ -253,15 +253,17 @@ class Localizer:
         start_f0: np.ndarray | None = None,
         known_map: list[MapLine] | None = None,
         sonar_range_m: float = math.inf,
+        dt: float | None = None,
     ):
         """``start_f0``: the robot's start pose in F0 when it is known (no bootstrap); None to
         find F0 from a corner. ``known_map``: a fixed line map in F0 (it does not grow); None
         to start from the two F0 walls and grow. ``sonar_range_m``: the sonars' reach (a wall
-        beyond it is not waited for while F0's corner is measured)."""
+        beyond it is not waited for while F0's corner is measured). ``dt``: the reading
+        period [s], for the odometry's glitch test."""
         self.known_map = known_map
         self.robot = robot
         self.cfg = cfg
-        self.odometry = Odometry(robot, cfg.odometry, np.zeros(3))
+        self.odometry = Odometry(robot, cfg.odometry, np.zeros(3), dt=dt)
         self.buffer = ScanBuffer(cfg.scan, robot.sonar_xy, robot.sonar_yaw)
         self.sonar_range_m = sonar_range_m
         self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
@@ -331,10 +333,15 @@ class Localizer:
             and self._k % self.cfg.relocalise_map_age_readings == 0
         ):
             self._old_near.append(self.grid.near_occupied())
+        n_glitches = len(self.odometry.glitches)
         ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
         out = LocalizerOutput(self.odometry.pose.copy(), self.f0_known, None, None)
+        for wheel, jump in self.odometry.glitches[n_glitches:]:
+            side = ("left", "right")[wheel]
+            text = f"{side} encoder jumped {jump:+.2f} rad in one reading: previous increment used"
+            out.events.append(("encoder_glitch", text))
         out.increments = (ds_r, ds_l)
         if self._settle is not None:
             # Readings taken standing still would pile up on a few spots of the buffer.

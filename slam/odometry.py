@@ -37,6 +37,13 @@ class OdometryConfig(StrictModel):
     )
     radius_scale_right: float = Field(1.0, gt=0.9, lt=1.1)
     track_scale: float = Field(1.0, gt=0.9, lt=1.1, description="calibrated track / nominal")
+    glitch_speed_factor: float | None = Field(
+        1.25,
+        gt=1,
+        description="an encoder increment faster than this times the wheels' top speed is a "
+        "glitch (a count jump, not motion): the wheel's previous increment is used instead "
+        "(None: every increment is taken as read; needs the reading period)",
+    )
 
     def track_m(self, robot: RobotSpec) -> float:
         """The calibrated track [m]."""
@@ -47,8 +54,14 @@ class Odometry:
     """Dead reckoning of the reference point from cumulative wheel angles, with covariance."""
 
     def __init__(
-        self, robot: RobotSpec, cfg: OdometryConfig, pose: np.ndarray, cov: np.ndarray | None = None
+        self,
+        robot: RobotSpec,
+        cfg: OdometryConfig,
+        pose: np.ndarray,
+        cov: np.ndarray | None = None,
+        dt: float | None = None,
     ):
+        """``dt``: the reading period [s], for the glitch test (none without it)."""
         self.r_left = robot.wheel_radius_m * cfg.radius_scale_left
         self.r_right = robot.wheel_radius_m * cfg.radius_scale_right
         self.b = cfg.track_m(robot)
@@ -57,15 +70,28 @@ class Odometry:
         self.pose = np.asarray(pose, dtype=float).copy()
         self.cov = np.zeros((3, 3)) if cov is None else np.asarray(cov, dtype=float).copy()
         self._last: np.ndarray | None = None
+        self._last_d = np.zeros(2)  # the previous reading's wheel angle increments [rad]
+        factor = cfg.glitch_speed_factor
+        self.max_step_rad = (
+            math.inf if factor is None or dt is None else factor * robot.max_wheel_speed_rad_s * dt
+        )
+        self.glitches: list[tuple[int, float]] = []  # (wheel: 0 left, 1 right; jump [rad])
 
     def increments(self, wheel_angles: np.ndarray) -> tuple[float, float]:
-        """(Delta s_r, Delta s_l) [m] since the previous reading (0, 0 on the first)."""
+        """(Delta s_r, Delta s_l) [m] since the previous reading (0, 0 on the first). A wheel
+        that turned faster than it can (``max_step_rad`` in one reading) had its count jump:
+        its previous increment stands in, and the jump is appended to ``glitches``."""
         wheel_angles = np.asarray(wheel_angles, dtype=float)
         if self._last is None:
             self._last = wheel_angles.copy()
             return 0.0, 0.0
         d = wheel_angles - self._last
         self._last = wheel_angles.copy()
+        for w in (0, 1):
+            if abs(d[w]) > self.max_step_rad:
+                self.glitches.append((w, float(d[w] - self._last_d[w])))
+                d[w] = self._last_d[w]
+        self._last_d = d
         return float(d[1] * self.r_right), float(d[0] * self.r_left)
 
     def step(

@@ -76,6 +76,7 @@ class RunResult:
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
+    encoder_glitches: int = 0  # encoder increments the odometry refused (faster than the wheel)
     graph_error: str | None = None  # the pose graph failed: the outputs use the EKF instead
     interrupted: bool = False  # stopped by a signal before the mission ended
     backend: str = "builtin"
@@ -122,6 +123,7 @@ class RunResult:
             out["place_fixes_refused"] = self.door_fixes.get("refused", 0)
             out["divergences"] = self.divergences
             out["heading_relocalisations"] = self.heading_relocalisations
+            out["encoder_glitches"] = self.encoder_glitches
         return _clean(out, 5)
 
     def mapping_metrics(self) -> dict:
@@ -341,7 +343,7 @@ def run(
         else None
     )
     localizer = Localizer(
-        cfg.robot, cfg.localisation, start_f0, known_map, cfg.sim.sonar.range_max_m
+        cfg.robot, cfg.localisation, start_f0, known_map, cfg.sim.sonar.range_max_m, sim.dt
     )
     navigator = Navigator(
         prepared.tasks,
@@ -351,6 +353,11 @@ def run(
         scene.f0_extent(),
         sim.dt,
         sonar=cfg.sim.sonar,  # its cone, and the door approach fixes' model
+        scene_faces=(  # for the fixes of a lost estimate
+            scene.faces_near(np.zeros(2), math.inf, scene.f0_pose)
+            if cfg.navigation.door_model == "scene"
+            else None
+        ),
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
@@ -426,7 +433,7 @@ def run(
             odom_f0_now = geo.compose(localizer.f0_from_odom, est.odom_pose)
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
             cov = est.cov_f0 if source == "ekf" else None
-            command = navigator.update(pose, sonar, frame.t, odom_f0_now, cov)
+            command = navigator.update(pose, sonar, frame.t, odom_f0_now, cov, localizer.lost)
             done = navigator.done
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
@@ -543,6 +550,7 @@ def run(
         door_fixes=door_fixes,
         divergences=localizer.divergences,
         heading_relocalisations=localizer.heading_relocalisations,
+        encoder_glitches=len(localizer.odometry.glitches),
         graph_error=graph_error,
         interrupted=interrupted,
         backend=cfg.backend,

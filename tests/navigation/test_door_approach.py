@@ -235,3 +235,43 @@ def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
     assert _goal_run(advrob, robot, None)[0] is None
     confident = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])  # below place_fix_sigma_m
     assert _goal_run(advrob, robot, confident)[0] is None
+
+
+def _lost_run(advrob, robot, lost, steps=45):
+    """The robot creeping along beside the plant and the partition near ghost_default while
+    its estimate, confident (3 cm, 1 deg), is 40 cm and 15 deg off, on the way to a goal far
+    away (nothing to fix against on its way): the first command with a fix and the true pose
+    then (None, None: no fix)."""
+    far = geo.compose(advrob.f0_pose, np.array([0.5, 0.5, 0.0]))
+    tasks = [Task("goal", "far", pose=far, faces=np.zeros((0, 3, 2)))]
+    faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
+    nav = Navigator(
+        tasks, robot, PostureConfig(), NavigationConfig(), advrob.bounds, 0.05, sonar=SONAR,
+        scene_faces=faces,
+    )  # fmt: skip
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    goal = geo.compose(advrob.f0_pose, advrob.scene.goal("ghost_default").as_array())
+    true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
+    offset = np.array([-0.3, 0.27, math.radians(15.0)])
+    cov = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])
+    rng = np.random.default_rng(3)
+    for k in range(steps):
+        true = _drive(true, 0.1, 0.0)
+        ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
+        cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov, lost=lost)
+        if cmd.position_fix is not None:
+            return cmd, true
+    return None, None
+
+
+def test_a_lost_estimate_is_located_against_the_scene_wherever_it_has_faces(advrob, robot):
+    """A filter that says it is lost: its covariance says nothing of its error, so the
+    readings are matched against the scene's faces around the estimate within 0.75 m and
+    25 deg of it, away from any goal or door, and the pose found is to be confirmed."""
+    cmd, true = _lost_run(advrob, robot, lost=True)
+    assert cmd is not None and cmd.position_fix_confirm
+    z, _ = cmd.position_fix
+    assert np.hypot(*(z[:2] - true[:2])) < 0.03
+    assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
+    assert _lost_run(advrob, robot, lost=False)[0] is None  # confident, not lost: no fix

@@ -25,7 +25,8 @@ def _spd_everywhere(cov: np.ndarray) -> None:
 
 def test_ekf_covariance_stays_spd_over_a_tour_with_faults():
     """Seed 4's whole tour with spurious echoes, crosstalk, a slip burst, an encoder glitch
-    and a kidnapping: every one of its ~4,700 covariances is symmetric and positive definite."""
+    and a kidnapping: every one of its ~4,700 covariances is symmetric and positive definite,
+    and the glitch is refused by the odometry."""
     faults = {
         "spurious_prob": 0.05,
         "crosstalk_prob": 0.05,
@@ -49,6 +50,8 @@ def test_ekf_covariance_stays_spd_over_a_tour_with_faults():
     known = np.isfinite(r.ekf_f0).any(axis=1)
     assert np.isfinite(r.ekf_f0[known]).all()
     assert [t for t, what in r.faults if "kidnapped" in what] == [pytest.approx(120.0)]
+    assert r.encoder_glitches == 1  # the +1 rad jump, refused by the odometry
+    assert r.localisation_metrics()["encoder_glitches"] == 1
 
 
 def test_a_gtsam_failure_falls_back_to_the_ekf(monkeypatch, tmp_path):

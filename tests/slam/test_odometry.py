@@ -81,3 +81,34 @@ def test_covariance_matches_monte_carlo(robot):
         finals.append(p)
     mc = np.cov(np.array(finals).T)
     assert np.sqrt(np.diag(mc)) == pytest.approx(np.sqrt(np.diag(odo.cov)), rel=0.08)
+
+
+def test_an_encoder_glitch_is_refused_and_the_previous_increment_used(empty_room, robot):
+    """A count jump faster than the wheel can turn is not motion: the odometry takes that
+    wheel's previous increment instead, so it ends where the glitch-free run ends."""
+    from sim.faults import FaultConfig
+
+    def run(faults, dt):
+        cfg = SimConfig(drive=DriveConfig(latency_steps=0), faults=faults)
+        sim = Simulator(empty_room, robot, cfg, np.random.default_rng(0))
+        frame = sim.reset()
+        odo = Odometry(robot, CFG, frame.true_pose, dt=dt)
+        odo.update(frame.wheel_angles)
+        for k in range(80):
+            frame = sim.step(np.array([4.0 + 2 * math.sin(k / 30), 4.5]))
+            odo.update(frame.wheel_angles)
+        return odo
+
+    glitch = FaultConfig(encoder_glitches=[{"t_s": 2.0, "wheel": "left", "jump_rad": 0.8}])
+    clean = run(FaultConfig(), 0.05)
+    fixed = run(glitch, 0.05)
+    assert clean.glitches == []
+    assert len(fixed.glitches) == 1 and fixed.glitches[0][0] == 0
+    assert fixed.glitches[0][1] == pytest.approx(0.8, abs=0.02)  # the jump over the motion
+    # Both wheels' speeds change slowly here: one step's stand-in is off by < 0.2 mm.
+    assert np.hypot(*(fixed.pose[:2] - clean.pose[:2])) < 1e-3
+    assert abs(fixed.pose[2] - clean.pose[2]) < math.radians(0.1)
+    # Without the reading period (or with the test off) the jump is taken as motion.
+    taken = run(glitch, None)
+    assert taken.glitches == []
+    assert abs(taken.pose[2] - clean.pose[2]) > math.radians(10.0)
