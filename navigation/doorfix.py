@@ -221,18 +221,21 @@ def pose_fix(
     sigma: tuple[float, float, float] = FIX_SIGMA,
     minima: int = 1,
     stride: int = 3,
+    min_echoes: int = 20,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The approach fix from a window of readings: ``frames`` (K, 3) the poses they were
     taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
     estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
-    ``half``, ``edge_steps``, ``minima`` and ``stride`` as in ``DoorModel.locate``. Returns
+    ``half``, ``edge_steps``, ``minima``, ``stride`` and ``min_echoes`` as in
+    ``DoorModel.locate``. Returns
     the last reading's pose and its covariance (``sigma`` along the door's normal, across it
     and in heading) in the frame of ``pose``, or None (``DoorModel.locate`` refused)."""
     rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
     guess = geo.compose(geo.inverse(door_pose), pose)
     loc = model.locate(
-        rel, ranges, guess, half, edge_steps=edge_steps, minima=minima, stride=stride
-    )
+        rel, ranges, guess, half, edge_steps=edge_steps, minima=minima, stride=stride,
+        min_echoes=min_echoes,
+    )  # fmt: skip
     if loc is None:
         return None
     fixed = geo.compose(door_pose, np.array([loc.u, loc.w, loc.psi]))

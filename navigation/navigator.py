@@ -436,7 +436,6 @@ class Navigator:
                     # alone. (On the way, ``_place_fix`` tries them.)
                     window = self._place_window(pose, ranges)
                     if window is not None:
-                        self._place_wait = self._place_hist.maxlen
                         cmd.position_fix = self._lost_fix(pose, *window)
                         cmd.position_fix_confirm = cmd.position_fix is not None
                 return cmd
@@ -608,7 +607,6 @@ class Navigator:
             return None
         frames, ranges_k = window
         if self._lost_fixes():
-            self._place_wait = self._place_hist.maxlen
             return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
         if sd <= cfg.place_fix_sigma_m:
@@ -659,12 +657,12 @@ class Navigator:
     def _lost_fix(self, pose: np.ndarray, frames: np.ndarray, ranges: np.ndarray):
         """A place fix for a lost estimate: the readings against the scene's faces within
         ``door_model_radius_m`` of it, searched within ``lost_fix_search_m`` and
-        ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error)."""
+        ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error); the
+        next try a window later."""
         cfg = self.cfg
+        self._place_wait = self._place_hist.maxlen
         faces = geo.transform_faces(geo.inverse(pose), self._scene_faces)
-        a, d = faces[:, 0], faces[:, 1] - faces[:, 0]
-        t = np.clip(-(a * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-12), 0.0, 1.0)
-        near = np.hypot(*(a + t[:, None] * d).T) < cfg.door_model_radius_m
+        near = geo.segments_near(faces[:, 0], faces[:, 1], np.zeros(2), cfg.door_model_radius_m)
         if not near.any():
             return None
         mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
@@ -675,10 +673,12 @@ class Navigator:
         # The wide search's coarse grid misses the true pose's narrow basin (a reading jumps
         # as a face leaves its cone): its 8 best local minima are refined. On 382 windows of
         # lost runs every 6th reading for the coarse grid did as well as every 3rd, in half
-        # the time (0.27 s a fix).
+        # the time (0.27 s a fix); windows of fewer than 40 echoes (of 120 more windows, 12
+        # had 20-39: 9 of their fixes were wrong, turned about one object) are not tried.
         return pose_fix(
-            model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA, minima=8, stride=6
-        )
+            model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA,
+            minima=8, stride=6, min_echoes=40,
+        )  # fmt: skip
 
     def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:
         """The approach fix's model of ``door`` seen from the side ``door_pose`` (the door

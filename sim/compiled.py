@@ -163,9 +163,7 @@ class CompiledScene:
         within ``radius`` of ``centre`` (world frame), expressed in the frame whose pose in the
         world is ``frame``."""
         seg = self.sonar
-        d = seg.b - seg.a
-        t = np.clip(((centre - seg.a) * d).sum(axis=1) / (d * d).sum(axis=1), 0.0, 1.0)
-        near = np.hypot(*(seg.a + t[:, None] * d - centre).T) < radius
+        near = geo.segments_near(seg.a, seg.b, centre, radius)
         faces = np.stack([seg.a[near], seg.b[near], seg.n[near]], axis=1)
         return geo.transform_faces(geo.inverse(np.asarray(frame, dtype=float)), faces)
 

@@ -61,6 +61,13 @@ def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return out
 
 
+def segments_near(a: np.ndarray, b: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Which segments a-b (K, 2 each) come within ``radius`` of the point ``centre``."""
+    d = b - a
+    t = np.clip(((centre - a) * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-12), 0, 1)
+    return np.hypot(*(a + t[:, None] * d - centre).T) < radius
+
+
 def transform_faces(pose: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Faces (K, 3, 2: ends a, b and a unit normal) given in the frame ``pose`` (its pose in
     the parent), expressed in the parent frame: the ends moved, the normal only turned."""

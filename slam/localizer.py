@@ -507,13 +507,25 @@ class Localizer:
         walls can correct it. With ``confirm`` (a pose fix from less telling surroundings) a
         fix that fails the gate re-localises only when the one before it also failed and,
         carried over by the odometry since, agrees with it (taken at most
-        ``fix_confirm_readings`` before); else it is refused and kept for the next."""
+        ``fix_confirm_readings`` before); else it is refused and kept for the next. While the
+        filter is ``lost`` its covariance says nothing of its error, so such a fix is not
+        gated at all: it re-localises when the one before it agrees (and ends the loss), else
+        it is kept for the next."""
         z = np.asarray(z, dtype=float)
         pose = len(z) == 3
-        gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
-        nis = self.ekf.update_position(z, cov, gate)
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
         what = ("place fix" if confirm else "door approach fix") if pose else "door fix"
+        if confirm and pose and self.lost:
+            prev = self._pending_fix
+            self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
+            if prev is None or not self._fixes_agree(prev, z):
+                return "refused", f"{what} at {where} while lost: kept to be confirmed"
+            self._pending_fix = None
+            self.ekf.relocalise_position(z, cov)
+            self.lost, self._misses, self._offsets = False, 0, []
+            return "relocalised", f"{what} at {where} confirmed while lost: re-localised"
+        gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
+        nis = self.ekf.update_position(z, cov, gate)
         if nis is not None:
             self._pending_fix = None
             return "fused", f"{what} at {where} fused (NIS {nis:.1f})"
