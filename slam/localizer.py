@@ -166,6 +166,14 @@ class LocalizerConfig(StrictModel):
         0.1, gt=0, description="... within this (carried over by the odometry since)"
     )
     fix_confirm_deg: float = Field(5.0, gt=0, description="... and this in heading")
+    lost_confirm_m: float = Field(
+        0.05,
+        gt=0,
+        description="while lost, a place fix re-localises when the one before agrees within "
+        "this (right ones agree within 2 cm; two wrong ones of a wide search, turned about "
+        "one object, agreed within 10 cm on encoder-glitch seed 15)",
+    )
+    lost_confirm_deg: float = Field(2.5, gt=0, description="... and this in heading")
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -518,7 +526,8 @@ class Localizer:
         if confirm and pose and self.lost:
             prev = self._pending_fix
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
-            if prev is None or not self._fixes_agree(prev, z):
+            tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
+            if prev is None or not self._fixes_agree(prev, z, *tol):
                 return "refused", f"{what} at {where} while lost: kept to be confirmed"
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
@@ -533,7 +542,8 @@ class Localizer:
         if confirm and pose:
             prev = self._pending_fix
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
-            if prev is None or not self._fixes_agree(prev, z):
+            tol = (self.cfg.fix_confirm_m, self.cfg.fix_confirm_deg)
+            if prev is None or not self._fixes_agree(prev, z, *tol):
                 return "refused", f"{what} at {where} failed the gate ({100 * off:.0f} cm off)"
             self._pending_fix = None
         self.ekf.relocalise_position(z, cov)
@@ -553,19 +563,18 @@ class Localizer:
             "heading variance widened",
         )
 
-    def _fixes_agree(self, prev: tuple, z: np.ndarray) -> bool:
+    def _fixes_agree(self, prev: tuple, z: np.ndarray, tol_m: float, tol_deg: float) -> bool:
         """Whether the pose fix ``prev`` (F0 pose, covariance, odometry pose and reading count
         then), no older than ``fix_confirm_readings`` and moved by the odometry since, lies
-        within ``fix_confirm_m`` and ``fix_confirm_deg`` of ``z``. (Not by the covariances:
-        a place fix's is its RMS error, which its few wrong ones, 10-24 cm off, make wide.)"""
+        within ``tol_m`` and ``tol_deg`` of ``z``. (Not by the covariances: a place fix's is
+        its RMS error, which its few wrong ones, 10-24 cm off, make wide.)"""
         z0, _, odom0, k0 = prev
         if self._k - k0 > self.cfg.fix_confirm_readings:
             return False
         moved = geo.compose(z0, geo.compose(geo.inverse(odom0), self.odometry.pose))
         return bool(
-            np.hypot(*(z[:2] - moved[:2])) <= self.cfg.fix_confirm_m
-            and abs(geo.wrap_angle(float(z[2] - moved[2])))
-            <= math.radians(self.cfg.fix_confirm_deg)
+            np.hypot(*(z[:2] - moved[:2])) <= tol_m
+            and abs(geo.wrap_angle(float(z[2] - moved[2]))) <= math.radians(tol_deg)
         )
 
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:

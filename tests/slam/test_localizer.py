@@ -230,8 +230,8 @@ def test_a_place_fix_relocalises_only_when_a_second_one_agrees(robot):
 
 def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     """While lost, a place fix is not gated (a wrong one inside the gate would be fused): the
-    first is kept, a second that agrees re-localises and ends the loss; a door approach fix
-    (no ``confirm``) is gated as ever."""
+    first is kept, a second that agrees within 5 cm re-localises and ends the loss; a door
+    approach fix (no ``confirm``) is gated as ever."""
     start = np.array([4.3, 1.2, -math.pi / 2])
     loc = Localizer(robot, LocalizerConfig(), start_f0=start)
     R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
@@ -240,6 +240,9 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     kind, text = loc.position_fix(near, R, confirm=True)
     assert kind == "refused" and "while lost" in text
     assert loc.ekf.pose == pytest.approx(start) and loc.lost
+    # 8 cm off the first: enough for a place fix of a filter that is not lost, not here.
+    near = near + np.array([0.08, 0.0, 0.0])
+    assert loc.position_fix(near, R, confirm=True)[0] == "refused"
     kind, _ = loc.position_fix(near + np.array([0.01, 0.0, 0.0]), R, confirm=True)
     assert kind == "relocalised" and not loc.lost
     np.testing.assert_allclose(loc.ekf.pose, near + np.array([0.01, 0.0, 0.0]))
