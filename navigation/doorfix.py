@@ -227,9 +227,9 @@ def pose_fix(
     taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
     estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
     ``half``, ``edge_steps``, ``minima``, ``stride`` and ``min_echoes`` as in
-    ``DoorModel.locate``. Returns
-    the last reading's pose and its covariance (``sigma`` along the door's normal, across it
-    and in heading) in the frame of ``pose``, or None (``DoorModel.locate`` refused)."""
+    ``DoorModel.locate``. Returns the last reading's pose and its covariance (``sigma``
+    along the door's normal, across it and in heading) in the frame of ``pose``, or None
+    (``DoorModel.locate`` refused)."""
     rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
     guess = geo.compose(geo.inverse(door_pose), pose)
     loc = model.locate(

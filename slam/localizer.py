@@ -517,8 +517,9 @@ class Localizer:
         carried over by the odometry since, agrees with it (taken at most
         ``fix_confirm_readings`` before); else it is refused and kept for the next. While the
         filter is ``lost`` its covariance says nothing of its error, so such a fix is not
-        gated at all: it re-localises when the one before it agrees (and ends the loss), else
-        it is kept for the next."""
+        gated at all: it re-localises when the one before it agrees within
+        ``lost_confirm_m`` and ``lost_confirm_deg`` (and ends the loss), else it is kept for
+        the next."""
         z = np.asarray(z, dtype=float)
         pose = len(z) == 3
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
