@@ -123,16 +123,12 @@ class DoorModel:
             ok = read & (np.abs(pred - meas) <= 3.0 * self.sigma_m)
         return int(ok.sum()), int(read.sum())
 
-    def _refine(self, centre, step, rel, ranges, all_costs: bool = False):
-        """The grid of a third of ``step`` within one ``step`` of ``centre``: (lowest cost,
-        its pose), or with ``all_costs`` (costs, candidates), exact only near the lowest."""
+    def _refine(self, centre, step, rel, ranges) -> tuple[np.ndarray, np.ndarray]:
+        """The grid of a third of ``step`` within one ``step`` of ``centre``: its costs
+        (exact only near the lowest) and candidates."""
         axes = [c + np.arange(-d, d + 1e-9, d / 3) for c, d in zip(centre, step, strict=True)]
         fine = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        cost = self.costs(fine, rel, ranges, bound=1.0)
-        if all_costs:
-            return cost, fine
-        k = int(np.argmin(cost))
-        return float(cost[k]), fine[k]
+        return self.costs(fine, rel, ranges, bound=1.0), fine
 
     def locate(
         self,
@@ -183,9 +179,10 @@ class DoorModel:
             local = np.flatnonzero(grid == minimum_filter(grid, size=3, mode="nearest"))
             local = local[np.argsort(coarse[local], kind="stable")[:minima]]
             refined = [self._refine(cands[i], step, rel3, ranges3) for i in local]
-            costs = np.array([c for c, _ in refined])
-            cands = np.array([p for _, p in refined])
-            coarse = costs  # the tests below compare the refined minima
+            best_each = [int(np.argmin(c)) for c, _ in refined]
+            # The tests below compare the refined minima.
+            coarse = np.array([c[k] for (c, _), k in zip(refined, best_each, strict=True)])
+            cands = np.array([f[k] for (_, f), k in zip(refined, best_each, strict=True)])
         else:
             coarse = self.costs(cands, rel3, ranges3, bound=1.0 + ambiguity)
         best = cands[int(np.argmin(coarse))]
@@ -198,7 +195,7 @@ class DoorModel:
         near_best = coarse[~far].min()
         if far.any() and coarse[far].min() <= near_best * (1.0 + ambiguity):
             return None
-        cost, fine = self._refine(best, step, rel, ranges, all_costs=True)
+        cost, fine = self._refine(best, step, rel, ranges)
         k = int(np.argmin(cost))
         ok, read = self.explained(fine[k], rel, ranges)
         if read < min_echoes or ok < min_explained * read:

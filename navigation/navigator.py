@@ -258,6 +258,7 @@ class Navigator:
         lost estimate (none without them)."""
         self.robot = robot
         self.sonar = sonar
+        self._mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])  # for the fixes' models
         self.cone_half_angle = (
             cone_half_angle_rad if sonar is None else math.radians(sonar.cone_half_angle_deg)
         )
@@ -586,8 +587,7 @@ class Navigator:
             key = ("goal", self.index)
             if key not in self._place_models:
                 faces = geo.transform_faces(geo.inverse(task.pose), task.faces)
-                mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
-                model = DoorModel(0.0, 0.0, self.sonar, mounts, faces=faces, all_around=True)
+                model = DoorModel(0.0, 0.0, self.sonar, self._mounts, faces=faces, all_around=True)
                 self._place_models[key] = (model, task.pose)
         else:
             return None
@@ -665,16 +665,15 @@ class Navigator:
         near = geo.segments_near(faces[:, 0], faces[:, 1], np.zeros(2), cfg.door_model_radius_m)
         if not near.any():
             return None
-        mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
-        model = DoorModel(0.0, 0.0, self.sonar, mounts, faces=faces[near], all_around=True)
+        model = DoorModel(0.0, 0.0, self.sonar, self._mounts, faces=faces[near], all_around=True)
         half_m = cfg.lost_fix_search_m
         half = (half_m, half_m, math.radians(cfg.lost_fix_search_deg))
         self._lost_tries += 1
         # The wide search's coarse grid misses the true pose's narrow basin (a reading jumps
         # as a face leaves its cone): its 8 best local minima are refined. On 382 windows of
         # lost runs every 6th reading for the coarse grid did as well as every 3rd, in half
-        # the time (0.27 s a fix); windows of fewer than 40 echoes (of 120 more windows, 12
-        # had 20-39: 9 of their fixes were wrong, turned about one object) are not tried.
+        # the time (0.27 s a fix); windows of fewer than 40 echoes (of 120 more windows, 16
+        # had 20-39: 9 wrong fixes, 3 right, 4 refused) are not tried.
         return pose_fix(
             model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA,
             minima=8, stride=6, min_echoes=40,
@@ -685,14 +684,13 @@ class Navigator:
         frame: origin at the opening's centre, x through it) faces."""
         if self.sonar is None or not self.cfg.door_approach_fix:
             return None
-        mounts = np.column_stack([self.robot.sonar_xy, self.robot.sonar_yaw])
         width = float(np.linalg.norm(door.opening[1] - door.opening[0]))
         to_door = geo.inverse(door_pose)
         leaves = tuple(geo.transform_points(to_door, poly) for poly in door.leaves)
         faces = None
         if self.cfg.door_model == "scene" and door.faces is not None:
             faces = geo.transform_faces(to_door, door.faces)
-        return DoorModel(width, door.depth, self.sonar, mounts, leaves=leaves, faces=faces)
+        return DoorModel(width, door.depth, self.sonar, self._mounts, leaves=leaves, faces=faces)
 
     def set_known_walls(self, walls: np.ndarray) -> None:
         """Wall segments (K, 2, 2) in the navigator's frame that the localiser can see when in
