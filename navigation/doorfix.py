@@ -19,6 +19,7 @@ were read or explained (``DoorModel.locate``).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -219,11 +220,12 @@ def pose_fix(
     minima: int = 1,
     stride: int = 3,
     min_echoes: int = 20,
+    ambiguity: float = 0.05,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The approach fix from a window of readings: ``frames`` (K, 3) the poses they were
     taken at by dead reckoning (only their shape counts), ``ranges`` (K, S), ``pose`` the
     estimate at the last one (the search's centre), ``door_pose`` the frame of ``model``,
-    ``half``, ``edge_steps``, ``minima``, ``stride`` and ``min_echoes`` as in
+    ``half``, ``edge_steps``, ``minima``, ``stride``, ``min_echoes`` and ``ambiguity`` as in
     ``DoorModel.locate``. Returns the last reading's pose and its covariance (``sigma``
     along the door's normal, across it and in heading) in the frame of ``pose``, or None
     (``DoorModel.locate`` refused)."""
@@ -231,7 +233,7 @@ def pose_fix(
     guess = geo.compose(geo.inverse(door_pose), pose)
     loc = model.locate(
         rel, ranges, guess, half, edge_steps=edge_steps, minima=minima, stride=stride,
-        min_echoes=min_echoes,
+        min_echoes=min_echoes, ambiguity=ambiguity,
     )  # fmt: skip
     if loc is None:
         return None
@@ -240,3 +242,90 @@ def pose_fix(
     J = np.eye(3)
     J[:2, :2] = [[c, -s], [s, c]]  # columns: the normal, its left
     return fixed, J @ np.diag(np.square(sigma)) @ J.T
+
+
+class SceneCheck:
+    """Whether the estimate still explains what the sonars read, against the scene's faces:
+    a kidnapped or slipping robot's lines may fit no wall for a long while (or fit the wrong
+    one) before the innovations say so, but its echoes stop coming where the scene puts
+    them at once. Every ``every`` readings the last ``window`` (their shape by dead
+    reckoning) are read, by the cone model, from the estimate against the faces within
+    ``radius_m`` of it (``DoorModel.explained``); when fewer than ``max_explained`` of the
+    echoes lie within 3 sigma of the model's on ``times`` checks in a row, the check says
+    the estimate is lost; while it is lost (whoever said so), when at least
+    ``min_explained`` of them do on ``times`` checks in a row, that it is found. Checks of
+    fewer than ``min_echoes`` echoes neither count nor break a row.
+
+    At the true pose the model explains 96 % of the echoes (5th percentile 81-93 % on four
+    nominal and four kidnapped EKF-driven tours); an estimate 0.5 m / 20 deg off, 0-50 %."""
+
+    def __init__(
+        self,
+        faces: np.ndarray,
+        sonar: SonarConfig,
+        mounts: np.ndarray,
+        max_explained: float = 0.3,
+        min_explained: float = 0.7,
+        times: int = 3,
+        every: int = 10,
+        window: int = 30,
+        min_echoes: int = 60,
+        radius_m: float = 2.0,
+    ):
+        """``faces`` (K, 3, 2): ends and outward normal in the estimate's frame;
+        ``min_explained`` 0 (or above 1): never found."""
+        self.faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
+        self.sonar, self.mounts = sonar, mounts
+        self.max_explained, self.min_explained = max_explained, min_explained
+        self.times, self.every = times, every
+        self.min_echoes, self.radius_m = min_echoes, radius_m
+        self._hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=window)
+        self._since = 0  # readings since the last check
+        self._row = 0  # checks in a row that say the other state
+        self._lost = False
+
+    def explained(self, pose: np.ndarray) -> tuple[int, int]:
+        """(echoes explained, echoes read) of the window, its last reading at ``pose``."""
+        frames = np.array([h[0] for h in self._hist])
+        ranges = np.array([h[1] for h in self._hist])
+        near = geo.segments_near(self.faces[:, 0], self.faces[:, 1], pose[:2], self.radius_m)
+        if not near.any():
+            return 0, int(np.isfinite(ranges).sum())
+        model = DoorModel(
+            0.0, 0.0, self.sonar, self.mounts, faces=self.faces[near], all_around=True
+        )
+        rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
+        return model.explained(pose, rel, ranges)
+
+    def update(
+        self, odom_pose: np.ndarray, ranges: np.ndarray, pose: np.ndarray, lost: bool
+    ) -> tuple[str, str] | None:
+        """Add one reading (``odom_pose``: dead reckoning, any frame; ``pose``: the estimate
+        in the faces' frame; ``lost``: what the localiser says now). Returns ("lost", text)
+        or ("found", text) when the check says otherwise than ``lost``, else None."""
+        self._hist.append((odom_pose.copy(), ranges.copy()))
+        self._since += 1
+        if lost != self._lost:
+            self._lost, self._row = lost, 0
+        if lost and not 0 < self.min_explained <= 1:
+            return None
+        if self._since < self.every or len(self._hist) < self._hist.maxlen:
+            return None
+        self._since = 0
+        ok, read = self.explained(pose)
+        if read < self.min_echoes:
+            return None
+        if lost:
+            other, bound, side = ok >= self.min_explained * read, self.min_explained, "at least"
+        else:
+            other, bound, side = ok < self.max_explained * read, self.max_explained, "below"
+        self._row = self._row + 1 if other else 0
+        if self._row < self.times:
+            return None
+        self._row = 0
+        kind = "found" if lost else "lost"
+        return kind, (
+            f"scene check: the estimate explains {ok} of {read} echoes of the last "
+            f"{len(self._hist)} readings against the scene ({self.times} checks in a row "
+            f"{side} {bound:.0%}): {kind}"
+        )

@@ -32,7 +32,7 @@ from navigation.behaviours import (
     door_frame,
 )
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
-from navigation.doorfix import DoorModel, pose_fix
+from navigation.doorfix import DoorModel, SceneCheck, pose_fix
 from navigation.dwa import DWAConfig, DynamicWindow
 from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
@@ -124,10 +124,36 @@ class NavigationConfig(StrictModel):
         "wherever the scene has faces within door_model_radius_m of the estimate, searched "
         "this far either way (0: off; needs the scene's faces)",
     )
-    lost_fix_search_deg: float = Field(25.0, gt=0, le=60, description="... and this in heading")
+    lost_fix_search_deg: float = Field(
+        35.0,
+        gt=0,
+        le=60,
+        description="... and this in heading (a pose found within 3 deg of the edge is "
+        "refused: after a 20 deg kidnapping the estimate was 22-23 deg off on EKF-driven "
+        "seeds 5, 6 and 19, never recovered with 25)",
+    )
     lost_fix_tries: int = Field(
         20, ge=0, description="... at most this many times each time the localiser gets lost"
     )
+    scene_check_explained: float = Field(
+        0.3,
+        ge=0,
+        lt=1,
+        description="the scene check (needs the scene's faces and an estimate with a "
+        "covariance): the localiser is told it is lost when, on scene_check_times checks in a "
+        "row (one every 10 readings), fewer than this fraction of the last 30 readings' echoes "
+        "lie where the scene's faces within door_model_radius_m put them, read from the "
+        "estimate (0: off)",
+    )
+    scene_check_found: float = Field(
+        0.7,
+        ge=0,
+        le=1,
+        description="... and, while the localiser is lost (whatever said so), it is told the "
+        "estimate is found when at least this fraction lie there on scene_check_times checks "
+        "in a row (0: never)",
+    )
+    scene_check_times: int = Field(3, ge=1, description="... checks in a row")
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
     confirm_steps: int = Field(
         1,
@@ -184,6 +210,8 @@ class NavCommand:
     # The fix comes from a place fix (``place_fix_m``): a second one must confirm it before
     # it may re-localise the estimate.
     position_fix_confirm: bool = False
+    # The scene check's verdict (``scene_check_explained``): ("lost" or "found", text).
+    scene_check: tuple[str, str] | None = None
 
 
 @dataclass
@@ -302,6 +330,19 @@ class Navigator:
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
         self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
+        self.scene_check = (
+            SceneCheck(
+                self._scene_faces,
+                sonar,
+                self._mounts,
+                cfg.scene_check_explained,
+                cfg.scene_check_found,
+                cfg.scene_check_times,
+                radius_m=cfg.door_model_radius_m,
+            )
+            if self._scene_faces is not None and sonar is not None and cfg.scene_check_explained > 0
+            else None
+        )
 
     # ---------------------------------------------------------------------------------------
     @property
@@ -419,6 +460,9 @@ class Navigator:
         if lost and not self._lost:
             self._lost_tries = 0
         self._pose_cov, self._lost = pose_cov, lost
+        verdict = None
+        if self.scene_check is not None and pose_cov is not None and odom_pose is not None:
+            verdict = self.scene_check.update(odom_pose, ranges, pose, lost)
         if odom_pose is None or self.cfg.memory_frame == "pose":
             self._mem_pose, self._mem_to_pose = pose, None
         else:
@@ -431,7 +475,7 @@ class Navigator:
         while not self.done:
             cmd = self._step(pose, ranges, t, events)
             if cmd is not None:
-                cmd.events = events
+                cmd.events, cmd.scene_check = events, verdict
                 if self._lost_fixes() and self._place_k != self._k and cmd.position_fix is None:
                     # Not on the way to a goal (door crossings, behaviours): the lost fixes
                     # alone. (On the way, ``_place_fix`` tries them.)
@@ -441,7 +485,7 @@ class Navigator:
                         cmd.position_fix_confirm = cmd.position_fix is not None
                 return cmd
             self._start(t, pose, ranges, events)
-        return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events)
+        return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events, scene_check=verdict)
 
     def _step(self, pose, ranges, t, events) -> NavCommand | None:
         task, out = self.current, self.outcomes[self.index]
@@ -630,9 +674,15 @@ class Navigator:
 
     def _place_window(self, pose: np.ndarray, ranges: np.ndarray):
         """The place fixes' window: this period's reading added; (frames, ranges) of the last
-        30 when a fix is due, else None."""
+        30 when a fix is due, else None. The readings are those of consecutive periods: a
+        window left for a while (a door crossing, a stretch not lost) starts again, since a
+        kidnapping or a slip may lie in the gap (after a kidnapping at 120 s on EKF-driven
+        seed 4 the first lost fix, its window partly read before it, put the robot near where
+        its estimate was, 0.5 m off)."""
         if self.sonar is None:
             return None
+        if self._place_k != self._k - 1:
+            self._place_hist.clear()
         self._place_k = self._k
         self._place_hist.append(
             ((pose if self._odom is None else self._odom).copy(), ranges.copy())
@@ -672,11 +722,15 @@ class Navigator:
         # The wide search's coarse grid misses the true pose's narrow basin (a reading jumps
         # as a face leaves its cone): its 8 best local minima are refined. On 382 windows of
         # lost runs every 6th reading for the coarse grid did as well as every 3rd, in half
-        # the time (0.27 s a fix); windows of fewer than 40 echoes (of 120 more windows, 16
-        # had 20-39: 9 wrong fixes, 3 right, 4 refused) are not tried.
+        # the time (0.27 s a fix at 25 deg); windows of fewer than 40 echoes (of 120 more
+        # windows, 16 had 20-39: 9 wrong fixes, 3 right, 4 refused) are not tried. A fix is
+        # refused when a minimum 8 cm or more away costs within 20 % of the best (on 622
+        # windows at 35 deg: 196 right, 3 wrong; within 5 %: 198 right, 6 wrong). Within 5 %,
+        # two wrong ones 9-10 cm / 9-11 deg off agreed on EKF-driven seed 12 and re-localised
+        # it beside the right door's leaf, which it then pushed into.
         return pose_fix(
             model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA,
-            minima=8, stride=6, min_echoes=40,
+            minima=8, stride=6, min_echoes=40, ambiguity=0.2,
         )  # fmt: skip
 
     def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:

@@ -283,6 +283,9 @@ class Localizer:
         self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
         self.divergences = 0
         self.lost = False  # a divergence was detected and nothing has fitted since
+        self._lost_until_fix = False  # the loss was declared (declare_lost): only a fix ends it
+        self.lost_alarms = 0
+        self.found_by_scene = 0
         self._offsets: list[float] = []  # while lost: the lines' common offset from the axes
         self.heading_relocalisations = 0
         # An unconfirmed fix that failed the gate: (pose in F0, covariance, odometry pose,
@@ -414,7 +417,7 @@ class Localizer:
             # The test: do the lines of the newest returns fit?
             fresh_fit = bool(fresh & fitted)
             self._misses = 0 if fresh_fit else self._misses + 1
-            if fresh_fit and self.lost:
+            if fresh_fit and self.lost and not self._lost_until_fix:
                 self.lost, self._offsets = False, []
                 out.events.append(("recovered", "lines fit the map again: tracking"))
             if self._misses >= self.cfg.divergence_extractions and not self.lost:
@@ -435,9 +438,8 @@ class Localizer:
         ``divergence_fresh_readings``), and the next door fix, an unambiguous position,
         re-localises if it fails the gate — or, with ``relocalise_heading``, a heading error
         the lines and the map agree on (``_relocalise_heading``)."""
-        self.lost = True
         self.divergences += 1
-        self.buffer.clear(keep_readings=self.cfg.divergence_fresh_readings or 0)
+        self._lose()
         out.events.append(
             (
                 "divergence",
@@ -446,6 +448,29 @@ class Localizer:
                 "door fix re-localises",
             )
         )
+
+    def _lose(self) -> None:
+        self.lost = True
+        self.buffer.clear(keep_readings=self.cfg.divergence_fresh_readings or 0)
+
+    def declare_lost(self) -> None:
+        """The estimate is lost by other evidence (the navigator's scene check: the echoes
+        are not where the scene puts them): as after a divergence, but only a re-localising
+        fix, or the check itself (``declare_found``), ends the loss: lines that fit some wall
+        at a wrong pose would end it too soon (after a kidnapping, the lines of a pose 0.5 m
+        and 20 deg off went on fitting a wall or an axis for up to 120 s)."""
+        if self.ekf is None:
+            return
+        self.lost_alarms += 1
+        self._lose()
+        self._lost_until_fix = True
+
+    def declare_found(self) -> None:
+        """The estimate is found by other evidence (the scene check: the echoes are where the
+        scene puts them): the loss ends, whoever declared it."""
+        if self.lost:
+            self.found_by_scene += 1
+        self.lost, self._lost_until_fix, self._misses, self._offsets = False, False, 0, []
 
     def _relocalise_heading(
         self, lines: list[Line], newest: np.ndarray, out: LocalizerOutput
@@ -533,6 +558,7 @@ class Localizer:
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
             self.lost, self._misses, self._offsets = False, 0, []
+            self._lost_until_fix = False
             return "relocalised", f"{what} at {where} confirmed while lost: re-localised"
         gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
         nis = self.ekf.update_position(z, cov, gate)
@@ -548,7 +574,7 @@ class Localizer:
                 return "refused", f"{what} at {where} failed the gate ({100 * off:.0f} cm off)"
             self._pending_fix = None
         self.ekf.relocalise_position(z, cov)
-        self.lost, self._misses = False, 0
+        self.lost, self._misses, self._lost_until_fix = False, 0, False
         if pose:
             return (
                 "relocalised",

@@ -38,6 +38,7 @@ class TrialResult:
     time_s: float
     path_m: float
     escapes: int
+    final_error_m: float  # the true pose's distance from the goal at the end
 
 
 def _clearance_field(scene: CompiledScene) -> tuple[np.ndarray, tuple[float, float]]:
@@ -103,7 +104,8 @@ def draw_trials(
 def run_trial(
     cfg: RunConfig, scene: CompiledScene, trial: Trial, timeout_s: float = 120.0, seed: int = 0
 ) -> TrialResult:
-    """Drive from the trial's start to its goal with ``cfg``'s navigator (true pose)."""
+    """Drive from the trial's start to its goal with ``cfg``'s navigator and pose source (the
+    estimator, if it drives, starts from the known start pose)."""
     task = Task("goal", "goal", pose=trial.goal_f0, timeout_s=timeout_s)
     prepared = pipeline.Prepared(scene, [task], [], trial.start_world)
     cfg = cfg.model_copy(update={"seed": seed, "duration_s": timeout_s + 1.0})
@@ -115,6 +117,7 @@ def run_trial(
         time_s=float(result.t[-1]),
         path_m=result.path_length_m,
         escapes=outcome.escapes,
+        final_error_m=float(np.hypot(*(result.truth_f0[-1, :2] - trial.goal_f0[:2]))),
     )
 
 
@@ -131,10 +134,16 @@ AVOIDER_VARIANTS = {
 
 
 def compare(
-    n: int, seed: int, variants: list[str], timeout_s: float = 120.0, clearance_m: float = 0.5
+    n: int,
+    seed: int,
+    variants: list[str],
+    timeout_s: float = 120.0,
+    clearance_m: float = 0.5,
+    pose_source: str = "truth",
 ) -> list[dict]:
-    """Run the same ``n`` trials for each avoider variant; one summary row per variant."""
-    base = RunConfig()
+    """Run the same ``n`` trials for each avoider variant, driven by ``pose_source``; one
+    summary row per variant."""
+    base = RunConfig.model_validate({"localisation": {"pose_source": pose_source}})
     scene = pipeline.prepare(base).scene
     trials = draw_trials(scene, base.robot, n, seed, clearance_m=clearance_m)
     rows = []
@@ -155,6 +164,9 @@ def compare(
                 "median_time_s": float(np.median([r.time_s for r in ok])) if ok else math.nan,
                 "median_path_m": float(np.median([r.path_m for r in ok])) if ok else math.nan,
                 "escapes": sum(r.escapes for r in results),
+                "median_final_error_m": float(np.median([r.final_error_m for r in ok]))
+                if ok
+                else math.nan,
             }
         )
     return rows
@@ -169,6 +181,7 @@ def results_table(rows: list[dict]) -> str:
         "median time [s]",
         "median path [m]",
         "escapes",
+        "median true error at the goal [cm]",
     ]
     return markdown_table(
         header,
@@ -181,6 +194,7 @@ def results_table(rows: list[dict]) -> str:
                 f"{r['median_time_s']:.1f}",
                 f"{r['median_path_m']:.2f}",
                 r["escapes"],
+                f"{100 * r['median_final_error_m']:.1f}",
             ]
             for r in rows
         ],
@@ -204,12 +218,22 @@ def main(argv: list[str] | None = None) -> int:
         default=0.5,
         help="least distance of start and goal footprints to any body [m]",
     )
+    p.add_argument(
+        "--pose-source",
+        choices=["truth", "ekf"],
+        default="truth",
+        help="what the navigator drives by (ekf: the line EKF, started at the known start)",
+    )
     args = p.parse_args(argv)
     if args.trials <= 0:
         p.error("--trials must be positive")
     if not args.clearance >= 0:
         p.error("--clearance must be >= 0")
-    print(results_table(compare(args.trials, args.seed, args.avoiders, clearance_m=args.clearance)))
+    rows = compare(
+        args.trials, args.seed, args.avoiders, clearance_m=args.clearance,
+        pose_source=args.pose_source,
+    )  # fmt: skip
+    print(results_table(rows))
     return 0
 
 

@@ -77,6 +77,8 @@ class RunResult:
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
     encoder_glitches: int = 0  # encoder increments the odometry refused (faster than the wheel)
+    lost_alarms: int = 0  # losses the navigator's scene check declared
+    found_by_scene: int = 0  # losses the scene check ended
     graph_error: str | None = None  # the pose graph failed: the outputs use the EKF instead
     interrupted: bool = False  # stopped by a signal before the mission ended
     backend: str = "builtin"
@@ -124,6 +126,8 @@ class RunResult:
             out["divergences"] = self.divergences
             out["heading_relocalisations"] = self.heading_relocalisations
             out["encoder_glitches"] = self.encoder_glitches
+            out["lost_alarms"] = self.lost_alarms
+            out["found_by_scene"] = self.found_by_scene
         return _clean(out, 5)
 
     def mapping_metrics(self) -> dict:
@@ -435,6 +439,10 @@ def run(
             cov = est.cov_f0 if source == "ekf" else None
             command = navigator.update(pose, sonar, frame.t, odom_f0_now, cov, localizer.lost)
             done = navigator.done
+            if command.scene_check is not None:
+                kind, text = command.scene_check
+                localizer.declare_lost() if kind == "lost" else localizer.declare_found()
+                logger.event(f"t={frame.t:.2f} s: {text}", "WARN" if kind == "lost" else "INFO")
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
                 fix = command.position_fix
@@ -551,6 +559,8 @@ def run(
         divergences=localizer.divergences,
         heading_relocalisations=localizer.heading_relocalisations,
         encoder_glitches=len(localizer.odometry.glitches),
+        lost_alarms=localizer.lost_alarms,
+        found_by_scene=localizer.found_by_scene,
         graph_error=graph_error,
         interrupted=interrupted,
         backend=cfg.backend,

@@ -237,11 +237,13 @@ def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
     assert _goal_run(advrob, robot, confident)[0] is None
 
 
-def _lost_run(advrob, robot, lost, steps=45):
+OFF = np.array([-0.3, 0.27, math.radians(15.0)])  # a lost estimate's error: 40 cm, 15 deg
+
+
+def _creep(advrob, robot, offset, lost, steps):
     """The robot creeping along beside the plant and the partition near ghost_default while
-    its estimate, confident (3 cm, 1 deg), is 40 cm and 15 deg off, on the way to a goal far
-    away (nothing to fix against on its way): the first command with a fix and the true pose
-    then (None, None: no fix)."""
+    its estimate, confident (3 cm, 1 deg), is ``offset`` off, on the way to a goal far away
+    (nothing to fix against on its way): (command, true pose) each period."""
     far = geo.compose(advrob.f0_pose, np.array([0.5, 0.5, 0.0]))
     tasks = [Task("goal", "far", pose=far, faces=np.zeros((0, 3, 2)))]
     faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
@@ -253,16 +255,19 @@ def _lost_run(advrob, robot, lost, steps=45):
     mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
     goal = geo.compose(advrob.f0_pose, advrob.scene.goal("ghost_default").as_array())
     true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
-    offset = np.array([-0.3, 0.27, math.radians(15.0)])
     cov = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])
     rng = np.random.default_rng(3)
     for k in range(steps):
         true = _drive(true, 0.1, 0.0)
         ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
-        cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov, lost=lost)
-        if cmd.position_fix is not None:
-            return cmd, true
-    return None, None
+        yield nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov, lost=lost), true
+
+
+def _lost_run(advrob, robot, lost, steps=45):
+    """The first command of ``_creep`` (40 cm, 15 deg off) with a fix and the true pose then
+    (None, None: no fix)."""
+    runs = _creep(advrob, robot, OFF, lost, steps)
+    return next(((c, t) for c, t in runs if c.position_fix is not None), (None, None))
 
 
 def test_a_lost_estimate_is_located_against_the_scene_wherever_it_has_faces(advrob, robot):
@@ -275,3 +280,21 @@ def test_a_lost_estimate_is_located_against_the_scene_wherever_it_has_faces(advr
     assert np.hypot(*(z[:2] - true[:2])) < 0.03
     assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
     assert _lost_run(advrob, robot, lost=False)[0] is None  # confident, not lost: no fix
+
+
+def test_the_scene_check_says_when_echoes_are_not_where_the_estimate_puts_them(advrob, robot):
+    """A confident estimate 40 cm and 15 deg off is declared lost at the third check in a row
+    (one every 10 readings once 30 are in: reading 50) by the echoes it cannot explain
+    against the scene; the right estimate or one 3 cm / 1 deg off never in 150 readings.
+    While the localiser says it is lost, the right estimate is declared found, the wrong
+    one never."""
+
+    def verdicts(offset, lost=False):
+        runs = _creep(advrob, robot, offset, lost, 150)
+        return [(k + 1, c.scene_check[0]) for k, (c, _) in enumerate(runs) if c.scene_check]
+
+    assert verdicts(OFF)[:2] == [(50, "lost"), (80, "lost")]
+    assert verdicts(np.zeros(3)) == []
+    assert verdicts(np.array([0.03, -0.02, math.radians(1.0)])) == []
+    assert verdicts(np.zeros(3), lost=True)[:1] == [(50, "found")]
+    assert verdicts(OFF, lost=True) == []

@@ -248,3 +248,34 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     np.testing.assert_allclose(loc.ekf.pose, near + np.array([0.01, 0.0, 0.0]))
     loc.lost = True
     assert loc.position_fix(loc.ekf.pose + np.array([0.02, 0.0, 0.0]), R)[0] == "fused"
+
+
+def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, robot):
+    """Lines that fit the map end a loss the innovations declared; one the navigator's scene
+    check declared (the echoes are not where the scene puts them) stays until a fix
+    re-localises: a kidnapped estimate's lines can fit some wall."""
+    from sim.simulator import Simulator
+    from slam.config import RunConfig
+
+    w2f = geo.inverse(small_room.f0_pose)
+    start = np.array([0.45, 0.5, math.pi / 2])
+    lost_after = {}
+    for declared in (False, True):
+        sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
+        frame = sim.reset()
+        cfg = LocalizerConfig(line_map="scene")
+        loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
+        fitted = 0
+        for k in range(200):
+            if k == 40:
+                loc.declare_lost() if declared else setattr(loc, "lost", True)
+            out = loc.step(frame.wheel_angles, frame.sonar_ranges)
+            fitted += k > 40 and bool(out.fused)
+            frame = sim.step(np.array([3.0, 3.0]))
+        assert fitted > 0  # the west wall's lines fitted the map
+        lost_after[declared] = loc.lost
+    assert lost_after == {False: False, True: True} and loc.lost_alarms == 1
+    R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
+    pose = loc.ekf.pose.copy()
+    assert loc.position_fix(pose, R, confirm=True)[0] == "refused"  # kept to be confirmed
+    assert loc.position_fix(pose, R, confirm=True)[0] == "relocalised" and not loc.lost

@@ -105,13 +105,18 @@ def test_scan_turn_and_wall_following():
     assert np.all(np.abs(side_gap - 0.4) < 0.08)
 
 
-def test_random_goal_trials_with_dwa():
-    cfg = RunConfig()
+@pytest.mark.parametrize("source", ["truth", "ekf"])
+def test_random_goal_trials_with_dwa(source):
+    """Driven by the true pose or by the EKF (started at the known start): every goal reached
+    without a collision, the true pose at the end within the controller's tolerance (truth)
+    or, by the EKF, within 25 cm (its errors there: 1-18 cm)."""
+    cfg = RunConfig(localisation={"pose_source": source})
     scene = pipeline.prepare(cfg).scene
     trials = navtrials.draw_trials(scene, cfg.robot, 6, seed=11)
     for i, trial in enumerate(trials):
         res = navtrials.run_trial(cfg, scene, trial, seed=i, timeout_s=90.0)
         assert res.reached and res.collisions == 0, (i, res)
+        assert res.final_error_m < (0.02 if source == "truth" else 0.25), (i, res)
 
 
 def test_wall_following_stops_at_the_concave_corner():
