@@ -94,6 +94,22 @@ class DoorModel:
         self.sonars = np.arange(len(mounts)) if all_around else np.nonzero(facing)[0]
         self._mounts = np.ascontiguousarray(mounts[self.sonars])
 
+    @classmethod
+    def around(
+        cls,
+        faces: np.ndarray,
+        centre: np.ndarray,
+        radius_m: float,
+        sonar: SonarConfig,
+        mounts: np.ndarray,
+    ) -> DoorModel | None:
+        """A place model (``all_around``) of the ``faces`` (K, 3, 2) within ``radius_m`` of
+        the point ``centre``, in their frame; None when there are none."""
+        near = geo.segments_near(faces[:, 0], faces[:, 1], centre, radius_m)
+        if not near.any():
+            return None
+        return cls(0.0, 0.0, sonar, mounts, faces=faces[near], all_around=True)
+
     def predict(self, poses: np.ndarray) -> np.ndarray:
         """Noise-free readings (P, len(sonars)) of the forward-facing ``sonars`` at base
         poses (P, 3) in the door frame."""
@@ -288,12 +304,9 @@ class SceneCheck:
         """(echoes explained, echoes read) of the window, its last reading at ``pose``."""
         frames = np.array([h[0] for h in self._hist])
         ranges = np.array([h[1] for h in self._hist])
-        near = geo.segments_near(self.faces[:, 0], self.faces[:, 1], pose[:2], self.radius_m)
-        if not near.any():
+        model = DoorModel.around(self.faces, pose[:2], self.radius_m, self.sonar, self.mounts)
+        if model is None:
             return 0, int(np.isfinite(ranges).sum())
-        model = DoorModel(
-            0.0, 0.0, self.sonar, self.mounts, faces=self.faces[near], all_around=True
-        )
         rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
         return model.explained(pose, rel, ranges)
 

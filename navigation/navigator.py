@@ -712,10 +712,11 @@ class Navigator:
         cfg = self.cfg
         self._place_wait = self._place_hist.maxlen
         faces = geo.transform_faces(geo.inverse(pose), self._scene_faces)
-        near = geo.segments_near(faces[:, 0], faces[:, 1], np.zeros(2), cfg.door_model_radius_m)
-        if not near.any():
+        model = DoorModel.around(
+            faces, np.zeros(2), cfg.door_model_radius_m, self.sonar, self._mounts
+        )
+        if model is None:
             return None
-        model = DoorModel(0.0, 0.0, self.sonar, self._mounts, faces=faces[near], all_around=True)
         half_m = cfg.lost_fix_search_m
         half = (half_m, half_m, math.radians(cfg.lost_fix_search_deg))
         self._lost_tries += 1

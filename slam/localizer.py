@@ -283,7 +283,7 @@ class Localizer:
         self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
         self.divergences = 0
         self.lost = False  # a divergence was detected and nothing has fitted since
-        self._lost_until_fix = False  # the loss was declared (declare_lost): only a fix ends it
+        self._lost_by_scene = False  # declared lost (declare_lost): lines that fit do not end it
         self.lost_alarms = 0
         self.found_by_scene = 0
         self._offsets: list[float] = []  # while lost: the lines' common offset from the axes
@@ -417,7 +417,7 @@ class Localizer:
             # The test: do the lines of the newest returns fit?
             fresh_fit = bool(fresh & fitted)
             self._misses = 0 if fresh_fit else self._misses + 1
-            if fresh_fit and self.lost and not self._lost_until_fix:
+            if fresh_fit and self.lost and not self._lost_by_scene:
                 self.lost, self._offsets = False, []
                 out.events.append(("recovered", "lines fit the map again: tracking"))
             if self._misses >= self.cfg.divergence_extractions and not self.lost:
@@ -463,14 +463,14 @@ class Localizer:
             return
         self.lost_alarms += 1
         self._lose()
-        self._lost_until_fix = True
+        self._lost_by_scene = True
 
     def declare_found(self) -> None:
         """The estimate is found by other evidence (the scene check: the echoes are where the
         scene puts them): the loss ends, whoever declared it."""
         if self.lost:
             self.found_by_scene += 1
-        self.lost, self._lost_until_fix, self._misses, self._offsets = False, False, 0, []
+        self.lost, self._lost_by_scene, self._misses, self._offsets = False, False, 0, []
 
     def _relocalise_heading(
         self, lines: list[Line], newest: np.ndarray, out: LocalizerOutput
@@ -558,7 +558,7 @@ class Localizer:
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
             self.lost, self._misses, self._offsets = False, 0, []
-            self._lost_until_fix = False
+            self._lost_by_scene = False
             return "relocalised", f"{what} at {where} confirmed while lost: re-localised"
         gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
         nis = self.ekf.update_position(z, cov, gate)
@@ -574,7 +574,7 @@ class Localizer:
                 return "refused", f"{what} at {where} failed the gate ({100 * off:.0f} cm off)"
             self._pending_fix = None
         self.ekf.relocalise_position(z, cov)
-        self.lost, self._misses, self._lost_until_fix = False, 0, False
+        self.lost, self._misses, self._lost_by_scene = False, 0, False
         if pose:
             return (
                 "relocalised",

@@ -441,7 +441,10 @@ def run(
             done = navigator.done
             if command.scene_check is not None:
                 kind, text = command.scene_check
-                localizer.declare_lost() if kind == "lost" else localizer.declare_found()
+                if kind == "lost":
+                    localizer.declare_lost()
+                else:
+                    localizer.declare_found()
                 logger.event(f"t={frame.t:.2f} s: {text}", "WARN" if kind == "lost" else "INFO")
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
