@@ -174,6 +174,15 @@ class LocalizerConfig(StrictModel):
         "one object, agreed within 10 cm on encoder-glitch seed 15)",
     )
     lost_confirm_deg: float = Field(2.5, gt=0, description="... and this in heading")
+    lost_confirm_move_m: float = Field(
+        0.05,
+        ge=0,
+        description="... and only when the robot moved at least this by dead reckoning "
+        "between the two, or turned lost_confirm_move_deg (two fixes from one standpoint agree "
+        "whatever their error: on EKF-driven seed 20 two identical ones 11 deg off "
+        "re-localised it); else the earlier one is kept",
+    )
+    lost_confirm_move_deg: float = Field(5.0, ge=0, description="... or turned this")
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -545,12 +554,14 @@ class Localizer:
         gated at all: it re-localises when the one before it agrees within
         ``lost_confirm_m`` and ``lost_confirm_deg`` (and ends the loss), else it is kept for
         the next."""
-        z = np.asarray(z, dtype=float)
+        z = np.array(z, dtype=float)  # a copy: a pending fix keeps it
         pose = len(z) == 3
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
         what = ("place fix" if confirm else "door approach fix") if pose else "door fix"
         if confirm and pose and self.lost:
             prev = self._pending_fix
+            if prev is not None and not self._moved_since(prev):
+                return "refused", f"{what} at {where} while lost: where the last one was"
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
             if prev is None or not self._fixes_agree(prev, z, *tol):
@@ -588,6 +599,18 @@ class Localizer:
             "relocalised",
             f"{what} at {where} failed the gate ({100 * off:.0f} cm off): re-localised, "
             "heading variance widened",
+        )
+
+    def _moved_since(self, prev: tuple) -> bool:
+        """Whether the robot moved ``lost_confirm_move_m`` or turned ``lost_confirm_move_deg``
+        by dead reckoning since the pose fix ``prev`` was taken (or it is too old to confirm
+        anything: then it gives way to the next)."""
+        if self._k - prev[3] > self.cfg.fix_confirm_readings:
+            return True
+        rel = geo.compose(geo.inverse(prev[2]), self.odometry.pose)
+        return bool(
+            np.hypot(*rel[:2]) >= self.cfg.lost_confirm_move_m
+            or abs(rel[2]) >= math.radians(self.cfg.lost_confirm_move_deg)
         )
 
     def _fixes_agree(self, prev: tuple, z: np.ndarray, tol_m: float, tol_deg: float) -> bool:

@@ -228,10 +228,19 @@ def test_a_place_fix_relocalises_only_when_a_second_one_agrees(robot):
     )
 
 
+def _turn(loc, deg):
+    """Turn the localiser's dead reckoning in place by ``deg`` (as the robot would); the turn
+    [rad]."""
+    rad = math.radians(deg)
+    loc.odometry.pose = geo.compose(loc.odometry.pose, np.array([0.0, 0.0, rad]))
+    return rad
+
+
 def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     """While lost, a place fix is not gated (a wrong one inside the gate would be fused): the
-    first is kept, a second that agrees within 5 cm re-localises and ends the loss; a door
-    approach fix (no ``confirm``) is gated as ever."""
+    first is kept, a second from another standpoint (the same one's would agree whatever its
+    error) that agrees within 5 cm re-localises and ends the loss; a door approach fix (no
+    ``confirm``) is gated as ever."""
     start = np.array([4.3, 1.2, -math.pi / 2])
     loc = Localizer(robot, LocalizerConfig(), start_f0=start)
     R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
@@ -240,12 +249,16 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     kind, text = loc.position_fix(near, R, confirm=True)
     assert kind == "refused" and "while lost" in text
     assert loc.ekf.pose == pytest.approx(start) and loc.lost
-    # 8 cm off the first: enough for a place fix of a filter that is not lost, not here.
-    near = near + np.array([0.08, 0.0, 0.0])
+    kind, text = loc.position_fix(near, R, confirm=True)  # the robot has not moved
+    assert kind == "refused" and text.endswith("where the last one was") and loc.lost
+    # Turned by 6 deg (its fixes turn with it), 8 cm off the first: enough for a place fix
+    # of a filter that is not lost, not here.
+    near = near + np.array([0.08, 0.0, _turn(loc, 6.0)])
     assert loc.position_fix(near, R, confirm=True)[0] == "refused"
-    kind, _ = loc.position_fix(near + np.array([0.01, 0.0, 0.0]), R, confirm=True)
+    near = near + np.array([0.01, 0.0, _turn(loc, 6.0)])
+    kind, _ = loc.position_fix(near, R, confirm=True)
     assert kind == "relocalised" and not loc.lost
-    np.testing.assert_allclose(loc.ekf.pose, near + np.array([0.01, 0.0, 0.0]))
+    np.testing.assert_allclose(loc.ekf.pose, near)
     loc.lost = True
     assert loc.position_fix(loc.ekf.pose + np.array([0.02, 0.0, 0.0]), R)[0] == "fused"
 
@@ -278,4 +291,5 @@ def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, rob
     R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
     pose = loc.ekf.pose.copy()
     assert loc.position_fix(pose, R, confirm=True)[0] == "refused"  # kept to be confirmed
+    pose[2] += _turn(loc, 6.0)
     assert loc.position_fix(pose, R, confirm=True)[0] == "relocalised" and not loc.lost
