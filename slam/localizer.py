@@ -553,7 +553,8 @@ class Localizer:
         filter is ``lost`` its covariance says nothing of its error, so such a fix is not
         gated at all: it re-localises when the one before it agrees within
         ``lost_confirm_m`` and ``lost_confirm_deg`` (and ends the loss), else it is kept for
-        the next."""
+        the next; one taken before the robot moved ``lost_confirm_move_m`` or turned
+        ``lost_confirm_move_deg`` since the one kept is refused, which stays kept."""
         z = np.array(z, dtype=float)  # a copy: a pending fix keeps it
         pose = len(z) == 3
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
