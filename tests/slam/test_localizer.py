@@ -266,7 +266,8 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
 def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, robot):
     """Lines that fit the map end a loss the innovations declared; one the navigator's scene
     check declared (the echoes are not where the scene puts them) stays until a fix
-    re-localises: a kidnapped estimate's lines can fit some wall."""
+    re-localises (or the check finds the estimate again): a kidnapped estimate's lines can
+    fit some wall."""
     from sim.simulator import Simulator
     from slam.config import RunConfig
 
@@ -280,8 +281,10 @@ def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, rob
         loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
         fitted = 0
         for k in range(200):
-            if k == 40:
-                loc.declare_lost() if declared else setattr(loc, "lost", True)
+            if k == 40 and declared:
+                loc.declare_lost()
+            elif k == 40:
+                loc.lost = True  # as the divergence test sets it
             out = loc.step(frame.wheel_angles, frame.sonar_ranges)
             fitted += k > 40 and bool(out.fused)
             frame = sim.step(np.array([3.0, 3.0]))
