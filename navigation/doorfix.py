@@ -272,8 +272,9 @@ class SceneCheck:
     ``min_explained`` of them do on ``times`` checks in a row, that it is found. Checks of
     fewer than ``min_echoes`` echoes neither count nor break a row.
 
-    At the true pose the model explains 96 % of the echoes (5th percentile 81-93 % on four
-    nominal and four kidnapped EKF-driven tours); an estimate 0.5 m / 20 deg off, 0-50 %."""
+    At the true pose the model explains 96-100 % of the echoes (the median of each of four
+    nominal and four kidnapped EKF-driven tours; 5th percentiles 81-96 %); at estimates more
+    than 25 cm or 10 deg off, 0-50 % (medians of the six tours that had such)."""
 
     def __init__(
         self,

@@ -129,8 +129,8 @@ class NavigationConfig(StrictModel):
         gt=0,
         le=60,
         description="... and this in heading (a pose found within 3 deg of the edge is "
-        "refused: after a 20 deg kidnapping the estimate was 22-23 deg off on EKF-driven "
-        "seeds 5, 6 and 19, never recovered with 25)",
+        "refused: after a 20 deg kidnapping the estimate was 22-25 deg off on EKF-driven "
+        "seed 5; seeds 5, 6 and 19 never recovered with 25)",
     )
     lost_fix_tries: int = Field(
         20, ge=0, description="... at most this many times each time the localiser gets lost"
