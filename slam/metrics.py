@@ -18,6 +18,36 @@ def ate_rmse(est: np.ndarray, truth: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
+def echo_oracle_errors(
+    truth: np.ndarray, odometry: np.ndarray, echo: np.ndarray, ok: np.ndarray
+) -> np.ndarray:
+    """Position errors [m] (N,) of an estimator told the true pose at every reading with an
+    echo and dead-reckoning by ``odometry`` in between; NaN where ``ok`` is False. Between two
+    echoes no sonar reading carries information (but for the absence of echoes), so this is
+    about the least error a sonar filter fed by this odometry can have on this path: the drift
+    of the echo-free stretches. The first ``ok`` row is told too.
+
+    ``truth``, ``odometry``: (N, 3) poses in one frame each; ``echo``: (N,) any finite range;
+    ``ok``: (N,) the rows where the estimate being judged exists."""
+    n = len(truth)
+    out = np.full(n, np.nan)
+    rows = np.nonzero(ok)[0]
+    if not len(rows):
+        return out
+    told = np.zeros(n, dtype=bool)
+    told[rows] = echo[rows]
+    told[rows[0]] = True
+    # The last told row at or before each row (-1 before the first).
+    last = np.maximum.accumulate(np.where(told, np.arange(n), -1))[rows]
+    o_j, o_k, t_j = odometry[last], odometry[rows], truth[last]
+    d = o_k[:, :2] - o_j[:, :2]
+    turn = t_j[:, 2] - o_j[:, 2]  # the odometry frame's heading against the truth at j
+    c, s = np.cos(turn), np.sin(turn)
+    pred = t_j[:, :2] + np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]])
+    out[rows] = np.hypot(*(pred - truth[rows, :2]).T)
+    return out
+
+
 def nees(est: np.ndarray, cov: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Normalised estimation error squared per row (3 dof); NaN where there is no estimate."""
     out = np.full(len(est), np.nan)

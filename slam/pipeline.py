@@ -108,6 +108,13 @@ class RunResult:
             out["odometry_ate_rmse_m"] = mx.ate_rmse(
                 np.where(ok[:, None], self.odometry_f0, np.nan), self.truth_f0
             )
+            if len(self.ranges) == len(self.truth_f0):
+                e = mx.echo_oracle_errors(
+                    self.truth_f0, self.odometry_f0, np.isfinite(self.ranges).any(axis=1), ok
+                )
+                out["echo_oracle_ate_rmse_m"] = (
+                    float(np.sqrt(np.nanmean(e * e))) if ok.any() else math.nan
+                )
             if ok.any():
                 last = np.nonzero(ok)[0][-1]
                 out["ekf_final_heading_error_deg"] = math.degrees(

@@ -235,6 +235,19 @@ def report_markdown(
             ],
         ),
         "",
+    ]
+    oracle = np.array(
+        [_num(r["metrics"].get("localisation", {}).get("echo_oracle_ate_rmse_m")) for r in runs]
+    )
+    if np.isfinite(oracle).any():
+        out += [
+            f"The echo oracle — told the true pose at every reading with an echo, dead "
+            f"reckoning in between, over the EKF's steps (about the least ATE a sonar filter "
+            f"can have on these paths) — has an ATE RMSE of {np.nanmedian(oracle):.3f} m "
+            f"({np.nanmin(oracle):.3f}–{np.nanmax(oracle):.3f}).",
+            "",
+        ]
+    out += [
         "## Consistency",
         "",
     ]
