@@ -9,9 +9,13 @@ by odometry exactly as the localiser does. Every ``every_steps`` the buffer is s
 - ``split_merge``: split-and-merge on the same points ordered by bearing from the robot,
 
 and each extracted line is compared, in the current base frame, with the true surfaces the
-sonars can see. A line is a true positive if some true segment lies within ``tol_deg`` and
-``tol_m`` of it and overlaps its extent; otherwise it is a false positive. For true positives
-with at least 20 supporting points the angle and distance errors are collected.
+sonars can see. With ``--registration true`` the buffer is registered by the true poses instead:
+what is left is the segmenter's own error (range noise, cones, the vote), without the odometry's
+drift between a return and now.
+
+A line is a true positive if some true segment lies within ``tol_deg`` and ``tol_m`` of it and
+overlaps its extent; otherwise it is a false positive. For true positives with at least 20
+supporting points the angle and distance errors are collected.
 """
 
 from __future__ import annotations
@@ -109,7 +113,10 @@ def evaluate(
     tol_deg: float = 3.0,
     tol_m: float = 0.05,
     max_steps: int | None = None,
+    registration: str = "odometry",
 ) -> dict[str, MethodStats]:
+    if registration not in ("odometry", "true"):
+        raise ValueError(f"registration must be 'odometry' or 'true', not {registration!r}")
     cfg = RunConfig() if max_steps is None else RunConfig(duration_s=max_steps * 0.05)
     prepared = pipeline.prepare(cfg)
     commands = pipeline.run(cfg, prepared=prepared).wheel_cmd
@@ -117,6 +124,7 @@ def evaluate(
     seg = SegmentConfig(min_points=loc.segment.min_points, min_length_m=loc.segment.min_length_m)
     stats = {m: MethodStats() for m in METHODS}
     rng_methods = np.random.default_rng(seed0)
+    no_drift = np.zeros((3, 3))
     for run in range(n_runs):
         sim = Simulator(scene, robot, cfg.sim, np.random.default_rng(seed0 + run))
         frame = sim.reset()
@@ -126,10 +134,13 @@ def evaluate(
         for k, cmd in enumerate(commands):
             frame = sim.step(cmd)
             odo.update(frame.wheel_angles)
-            buf.add(odo.pose, odo.cov, frame.sonar_ranges)
+            pose, cov = (
+                (odo.pose, odo.cov) if registration == "odometry" else (frame.true_pose, no_drift)
+            )
+            buf.add(pose, cov, frame.sonar_ranges)
             if k % every_steps or k == 0:
                 continue
-            bp = buf.points(odo.pose, odo.cov)
+            bp = buf.points(pose, cov)
             if len(bp.ranges) < seg.min_points:
                 continue
             bearing = np.arctan2(bp.pts[:, 1], bp.pts[:, 0])
@@ -187,10 +198,17 @@ def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m slam.linetrials", description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=5, help="replays of the default mission")
     p.add_argument("--every", type=int, default=40, help="segment the buffer every N steps")
+    p.add_argument(
+        "--registration",
+        choices=("odometry", "true"),
+        default="odometry",
+        help="register the buffer by odometry, as the localiser does, or by the true poses "
+        "(the segmenter's own error)",
+    )
     args = p.parse_args(argv)
     if args.runs <= 0 or args.every <= 0:
         p.error("--runs and --every must be positive")
-    print(markdown(evaluate(args.runs, args.every)))
+    print(markdown(evaluate(args.runs, args.every, registration=args.registration)))
     return 0
 
 

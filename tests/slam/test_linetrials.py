@@ -14,3 +14,14 @@ def test_hough_beats_axis_point_segmenters():
     assert hough["false_positive_rate"] < sm["false_positive_rate"]
     assert hough["sigma_r_m"] < 0.01 and abs(hough["r_bias_m"]) < 0.005
     assert abs(hough["r_bias_m"]) < abs(rs["r_bias_m"])  # axis points sit in front of walls
+
+
+def test_true_registration_leaves_the_segmenters_own_error():
+    """Registered by the true poses, the Hough walls lose the odometry's drift: their angle
+    error drops below the odometry-registered one."""
+    kw = dict(n_runs=1, every_steps=40, max_steps=1200)
+    odo = evaluate(**kw)["hough"].row("hough")
+    true = evaluate(**kw, registration="true")["hough"].row("hough")
+    assert true["n_walls_20pts"] >= 20
+    assert true["sigma_alpha_deg"] < 0.8 * odo["sigma_alpha_deg"]
+    assert true["sigma_alpha_deg"] < 1.0 and true["sigma_r_m"] < 0.01
