@@ -9,8 +9,9 @@ pipeline): goal postures, doorway openings and the memory's extent.
 Obstacle avoidance during goal steps is chosen by ``NavigationConfig.avoider``:
 ``none`` (the posture controller alone), ``braitenberg`` (eq. 2.3 added to its wheel speeds)
 or ``dwa`` (``navigation.dwa``). Any of them can get stuck; a step that makes no progress for
-``stuck_s`` triggers an escape (back off if the rear is clear, turn towards the freer side),
-at most ``max_escapes`` times before the goal is given up.
+``stuck_s``, or stays on one spot that long away from its goal, triggers an escape (back off
+if the rear is clear, turn in place the way the body clears the remembered echoes), at most
+``max_escapes`` times before the goal is given up.
 """
 
 from __future__ import annotations
@@ -76,6 +77,15 @@ class NavigationConfig(StrictModel):
     goal_timeout_s: float = Field(120.0, gt=0)
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
     stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
+    stuck_radius_m: float = Field(
+        0.1,
+        ge=0,
+        description="... and stuck too when, more than stuck_far_m from the goal, the robot "
+        "stayed within this of where it is for stuck_s, whatever the progress measure says "
+        "(tour seed 6: a dance in front of the ghost's foliage for 120 s, the navigation "
+        "function's value falling as the echo memory changed; 0: off)",
+    )
+    stuck_far_m: float = Field(0.5, ge=0, description="... (the goal's own final turn is not)")
     max_escapes: int = Field(4, ge=0)
     door_staging_m: float = Field(1.2, gt=0, description="staging pose distance from a doorway")
     door_speed_m_s: float = Field(0.25, gt=0)
@@ -229,18 +239,54 @@ class Task:
     faces: np.ndarray | None = None  # a goal's surroundings: the scene's faces near it (K, 3, 2)
 
 
+def turn_contact_deg(
+    points: np.ndarray,
+    footprint_m: tuple[float, float],
+    axle_x_m: float,
+    sign: int,
+    margin_m: float = 0.03,
+    max_deg: float = 90.0,
+    step_deg: float = 3.0,
+) -> float:
+    """How far [deg] the robot can turn in place (about its axle centre, ``axle_x_m`` ahead of
+    the base point) towards ``sign`` (+1 counter-clockwise) before an obstacle point (N, 2),
+    in the base frame, enters its footprint grown by ``margin_m``; inf if none does within
+    ``max_deg``. Turning counter-clockwise the front sweeps to the left and the rear to the
+    right, so an echo close behind on the right blocks that turn though the left is free."""
+    if not len(points):
+        return math.inf
+    hx, hy = 0.5 * footprint_m[0] + margin_m, 0.5 * footprint_m[1] + margin_m
+    rel = points - np.array([axle_x_m, 0.0])
+    reach = math.hypot(hx + abs(axle_x_m), hy)
+    rel = rel[np.einsum("ij,ij->i", rel, rel) <= reach * reach]
+    if not len(rel):
+        return math.inf
+    angles = np.radians(np.arange(step_deg, max_deg + 1e-9, step_deg))
+    c, s = np.cos(-sign * angles)[:, None], np.sin(-sign * angles)[:, None]
+    x = c * rel[:, 0] - s * rel[:, 1] + axle_x_m  # the points seen from the turned robot
+    y = s * rel[:, 0] + c * rel[:, 1]
+    hit = np.any((np.abs(x) <= hx) & (np.abs(y) <= hy), axis=1)
+    return float(np.degrees(angles[np.argmax(hit)])) if hit.any() else math.inf
+
+
 class _Escape:
-    """Back off (if the rear is clear), then turn in place towards the freer side. A turn the
-    pose does not follow (something the sonars missed, such as a thin door leaf, blocks the
-    body: the wheels stall) is tried the other way once, then given up."""
+    """Back off (if the rear is clear), then turn in place: the way the remembered echoes let
+    the body turn farther (``turn_contact_deg``), or when both are free, or equally blocked,
+    towards the freer side. A turn the pose does not follow (something the sonars missed, such
+    as a thin door leaf, blocks the body: the wheels stall) is tried the other way once, then
+    given up."""
 
     STALL_S = 1.0  # turning this long ...
     STALL_RAD = 0.05  # ... by less than this is a blocked turn
 
-    def __init__(self, ranges: np.ndarray, back: bool):
+    def __init__(self, ranges: np.ndarray, back: bool, free_deg: tuple[float, float] | None):
+        """``free_deg``: how far the body can turn (clockwise, counter-clockwise) [deg]."""
         left = np.nan_to_num(ranges[[0, 1, 2, 13, 14, 15]], posinf=1.5).sum()
         right = np.nan_to_num(ranges[[5, 6, 7, 8, 9, 10]], posinf=1.5).sum()
-        self.turn = ScanTurn((math.pi / 2) * (1 if left >= right else -1), omega=0.8)
+        sign = 1 if left >= right else -1
+        if free_deg is not None and free_deg[0] != free_deg[1]:
+            sign = 1 if free_deg[1] > free_deg[0] else -1
+        self.turn = ScanTurn((math.pi / 2) * sign, omega=0.8)
         self.back_left = 1.0 if back else 0.0  # seconds of backing off
         self._turning_s, self._turned, self._last, self._reversed = 0.0, 0.0, None, False
 
@@ -320,6 +366,7 @@ class Navigator:
         self._odom: np.ndarray | None = None
         self._best_progress = math.inf
         self._progress_t = 0.0
+        self._track: deque[tuple[float, float, float]] = deque()  # (t, x, y) since the reset
         # Approach fixes on the way (``_place_fix``): the last readings, the periods until the
         # next try, the pose's covariance and the places' models with their frames.
         self._place_hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=30)
@@ -380,7 +427,7 @@ class Navigator:
             return
         task, out = self.tasks[self.index], self.outcomes[self.index]
         out.status, out.t_start = "active", t
-        self._best_progress, self._progress_t = math.inf, t
+        self._reset_progress(t)
         if task.kind == "goal":
             self.posture.set_goal(task.pose, task.tol_m, task.tol_deg)
         elif task.kind == "door":
@@ -506,7 +553,7 @@ class Navigator:
             self._escape = None
             how = "blocked both ways" if o.events else "done"
             events.append(Event(t, "escaped", f"escape manoeuvre {how}, resuming"))
-            self._best_progress, self._progress_t = math.inf, t
+            self._reset_progress(t)
         if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):
             return self._goto(pose, ranges, t, events)
         if task.kind == "door":
@@ -516,7 +563,7 @@ class Navigator:
                 if not o.done:
                     return self._command(o.v, o.omega, math.nan, "door")
                 self.posture.set_goal(door.staging, 0.04, 3.0)
-                self._best_progress, self._progress_t = math.inf, t
+                self._reset_progress(t)
                 return self._goto(pose, ranges, t, events)
             o = door.cross(pose, ranges, self._odom)
             if o.done:
@@ -597,7 +644,7 @@ class Navigator:
         else:
             progress = ref.rho + 0.25 * abs(ref.heading_error)
             cmd = self._command(ref.v, ref.omega, ref.rho, "posture")
-        if self._check_stuck(progress, ranges, t, events):
+        if self._check_stuck(progress, ranges, pose, t, events, ref.rho):
             return None
         cmd.position_fix = self._place_fix(pose, ranges)
         cmd.position_fix_confirm = cmd.position_fix is not None
@@ -764,13 +811,43 @@ class Navigator:
     def _to_pose(self, pts: np.ndarray) -> np.ndarray:
         return pts if self._mem_to_pose is None else geo.transform_points(self._mem_to_pose, pts)
 
-    def _check_stuck(self, progress: float, ranges, t: float, events) -> bool:
-        """Watch the progress measure; start an escape when it stalls. True = step given up."""
+    def _turn_room(self, pose: np.ndarray, t: float) -> tuple[float, float]:
+        """How far [deg] the body can turn in place clockwise and counter-clockwise among the
+        remembered echoes (``turn_contact_deg``)."""
+        near = self._to_pose(self.memory.points_near(self._mem_pose[:2], 0.6, t))
+        pts = geo.transform_points(geo.inverse(pose), near)
+        fp, ax = self.robot.footprint_m, self.robot.axle_offset_m
+        return turn_contact_deg(pts, fp, ax, -1), turn_contact_deg(pts, fp, ax, 1)
+
+    def _reset_progress(self, t: float) -> None:
+        self._best_progress, self._progress_t = math.inf, t
+        self._track.clear()
+
+    def _dancing(self, pose: np.ndarray, t: float, goal_distance: float) -> bool:
+        """Whether the robot stayed within ``stuck_radius_m`` of its position for the last
+        ``stuck_s``, more than ``stuck_far_m`` from the goal."""
+        track, cfg = self._track, self.cfg
+        track.append((t, float(pose[0]), float(pose[1])))
+        if cfg.stuck_radius_m <= 0 or goal_distance <= cfg.stuck_far_m:
+            return False
+        if t - track[0][0] < cfg.stuck_s:
+            return False
+        while t - track[1][0] >= cfg.stuck_s:
+            track.popleft()
+        xy = np.array([p[1:] for p in track])
+        return bool(np.all(np.hypot(*(xy - pose[:2]).T) < cfg.stuck_radius_m))
+
+    def _check_stuck(
+        self, progress: float, ranges, pose, t: float, events, goal_distance: float
+    ) -> bool:
+        """Watch the progress measure and the robot's spot; start an escape when either stalls
+        (``_dancing``). True = step given up."""
+        dancing = self._dancing(pose, t, goal_distance)
         needed = min(self.cfg.stuck_progress_m, 0.5 * self._best_progress)
-        if progress < self._best_progress - needed:
+        if progress < self._best_progress - needed and not dancing:
             self._best_progress, self._progress_t = progress, t
             return False
-        if t - self._progress_t < self.cfg.stuck_s:
+        if t - self._progress_t < self.cfg.stuck_s and not dancing:
             return False
         out = self.outcomes[self.index]
         if out.escapes >= self.cfg.max_escapes:
@@ -787,13 +864,14 @@ class Navigator:
             Event(
                 t,
                 "stuck",
-                f"no progress for {self.cfg.stuck_s:.0f} s on "
-                f"'{self.current.name}': escape {out.escapes}",
+                (f"within {self.cfg.stuck_radius_m:g} m of one spot" if dancing else "no progress")
+                + f" for {self.cfg.stuck_s:.0f} s on '{self.current.name}': escape {out.escapes}",
                 "WARN",
             )
         )
-        self._escape = _Escape(ranges, back=True)
+        self._escape = _Escape(ranges, back=True, free_deg=self._turn_room(pose, t))
         self._progress_t = t
+        self._track.clear()
         return False
 
     def _command(self, v: float, omega: float, goal_distance: float, mode: str) -> NavCommand:

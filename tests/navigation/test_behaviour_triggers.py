@@ -63,7 +63,7 @@ def test_an_escape_turn_the_body_does_not_follow_is_reversed_then_given_up():
 
     dt, ranges = 0.05, np.full(16, np.inf)
     ranges[[0, 1, 2]] = 0.3  # the left is nearer: turn right
-    esc = _Escape(ranges, back=False)
+    esc = _Escape(ranges, back=False, free_deg=None)
     pose = np.array([1.0, 1.0, 0.3])
     omegas = []
     for _ in range(200):  # blocked: the pose never moves
@@ -75,10 +75,55 @@ def test_an_escape_turn_the_body_does_not_follow_is_reversed_then_given_up():
     first, later = np.sign(omegas[: int(0.9 / dt)]), np.sign(omegas[int(1.1 / dt) :])
     assert np.all(first < 0) and np.all(later > 0)  # the other way after a second
     # A turn that moves finishes its quarter turn without a reversal.
-    esc, th, steps = _Escape(ranges, back=False), 0.3, 0
+    esc, th, steps = _Escape(ranges, back=False, free_deg=None), 0.3, 0
     while not (o := esc.update(np.array([1.0, 1.0, th]), ranges, 0.0, dt)).done:
         assert o.omega < 0
         th += o.omega * dt
         steps += 1
     assert not o.events or o.events[0][0] == "scan_done"
     assert th == pytest.approx(0.3 - math.pi / 2, abs=0.05)
+
+
+def test_an_escape_turns_the_way_its_body_clears_the_remembered_echoes(robot):
+    """Seed 4's case (EKF driving): a door leaf 0.19 m beside the right rear sonar, the left
+    free. The freer side is the left, but turning left swings the rear into the leaf."""
+    from navigation.navigator import _Escape, turn_contact_deg
+
+    leaf = np.column_stack([np.linspace(-0.45, 0.0, 10), np.full(10, -0.33)])
+    fp, ax = robot.footprint_m, robot.axle_offset_m
+    ccw, cw = turn_contact_deg(leaf, fp, ax, 1), turn_contact_deg(leaf, fp, ax, -1)
+    assert ccw < 30.0 and cw > 45.0  # the front-right corner meets it only later
+    # A point a turn never reaches, and none at all, block neither way.
+    assert turn_contact_deg(np.array([[0.0, 0.6]]), fp, ax, 1) == math.inf
+    assert turn_contact_deg(np.zeros((0, 2)), fp, ax, -1) == math.inf
+    # The escape takes the way that clears, though the sonars' sums say the left is freer.
+    ranges = np.full(16, np.inf)
+    ranges[[8, 9]] = 0.19, 0.26
+    assert _Escape(ranges, back=False, free_deg=None).turn.sign > 0
+    assert _Escape(ranges, back=False, free_deg=(cw, ccw)).turn.sign < 0
+
+
+def test_a_dance_on_one_spot_counts_as_stuck_whatever_the_progress_measure(robot):
+    """Tour seed 6: turning to and fro for 120 s in front of the foliage while the navigation
+    function's value kept falling. Ten seconds within 0.1 m of one spot, away from the goal,
+    start an escape; moving on, or turning at the goal itself, does not."""
+    from navigation.navigator import NavigationConfig, Navigator, Task
+    from navigation.posture import PostureConfig
+
+    tasks = [Task("goal", "far", pose=np.array([8.0, 2.0, 0.0]))]
+    cfg = NavigationConfig(stuck_s=10.0, stuck_radius_m=0.1)
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
+    dt = 0.05
+    for far, speed in ((2.0, 0.0), (2.0, 0.02), (0.3, 0.0)):
+        nav._reset_progress(0.0)
+        fired = []
+        for k in range(int(14.0 / dt)):
+            t = k * dt
+            th = 0.6 * math.sin(t)  # turning to and fro
+            pose = np.array([2.0 + speed * t + 0.03 * math.sin(3 * t), 2.0, th])
+            if nav._dancing(pose, t, far):
+                fired.append(t)
+        if far > cfg.stuck_far_m and speed == 0.0:
+            assert fired and 10.0 <= fired[0] < 10.0 + 2 * dt  # once the window is full
+        else:
+            assert not fired  # 2 cm/s leaves the 0.1 m circle; at the goal it never fires
