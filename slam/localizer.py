@@ -118,6 +118,15 @@ class LocalizerConfig(StrictModel):
         "returns, bent by the odometry since, turned the heading by degrees",
     )
     reuse_exponent: float = Field(0.5, ge=0, le=1, description="R is inflated by reuse^this")
+    update_min_move_m: float = Field(
+        0.01,
+        ge=0,
+        description="the EKF takes an extraction's lines only once the robot has moved this "
+        "since the last it took, or turned update_min_turn_deg: standing still, the buffer's "
+        "walls come back with the same odometry drift each time, which re-fused shrank the "
+        "heading sigma from 0.9 to 0.5 deg with the estimate 4 deg off (tour seed 36)",
+    )
+    update_min_turn_deg: float = Field(0.5, ge=0, description="... or turned this")
     map_add_min_points: int = Field(60, ge=2)
     map_add_min_length_m: float = Field(1.5, gt=0)
     map_snap_deg: float = Field(4.0, ge=0, description="snap new walls to the F0 axes within")
@@ -289,6 +298,7 @@ class Localizer:
         self.f0_from_odom: np.ndarray | None = None  # pose of the odometry frame in F0
         self._k = 0
         self._new_since_extract = 0
+        self._update_pose: np.ndarray | None = None  # odometry pose when the EKF last took lines
         self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
         self.divergences = 0
         self.lost = False  # a divergence was detected and nothing has fitted since
@@ -403,6 +413,9 @@ class Localizer:
             and ln.r <= reach
         ]
         lines = [lines[i] for i in keep]
+        if not self._moved_since_update():
+            return
+        self._update_pose = self.odometry.pose.copy()
         fresh = set(range(len(lines)))  # the lines the divergence test looks at
         n_fresh = self.cfg.divergence_fresh_readings
         if n_fresh is not None:
@@ -438,6 +451,19 @@ class Localizer:
             # A line that agrees with neither a wall nor the axes is no evidence of a new wall
             # while the filter may be off.
             self._grow_map(rest, out)
+
+    def _moved_since_update(self) -> bool:
+        """Whether the odometry moved ``update_min_move_m`` or turned ``update_min_turn_deg``
+        since the EKF last took lines."""
+        last = self._update_pose
+        if last is None:
+            return True
+        now = self.odometry.pose
+        return bool(
+            math.hypot(now[0] - last[0], now[1] - last[1]) >= self.cfg.update_min_move_m
+            or abs(geo.wrap_angle(float(now[2] - last[2])))
+            >= math.radians(self.cfg.update_min_turn_deg)
+        )
 
     def _diverged(self, out: LocalizerOutput) -> None:
         """The innovations say the estimate may be lost. Lines alone cannot say where the

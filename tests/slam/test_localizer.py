@@ -296,3 +296,35 @@ def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, rob
     assert loc.position_fix(pose, R, confirm=True)[0] == "refused"  # kept to be confirmed
     pose[2] += _turn(loc, 6.0)
     assert loc.position_fix(pose, R, confirm=True)[0] == "relocalised" and not loc.lost
+
+
+def test_standing_still_the_same_walls_are_not_fused_again(robot, small_room):
+    """Tour seed 36: standing 8 s at a goal, the buffer's walls came back every extraction
+    with the same odometry drift, and fusing them each time shrank the heading sigma from
+    0.9 to 0.5 deg with the estimate 4 deg off. Once the robot stands, its lines are taken no
+    more (``update_min_move_m``); rule off, they are, and the sigma shrinks."""
+    from sim.simulator import Simulator
+    from slam.config import RunConfig
+
+    w2f = geo.inverse(small_room.f0_pose)
+    start = np.array([0.45, 0.5, math.pi / 2])
+    sd = {}
+    for move in (0.01, 0.0):
+        sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
+        frame = sim.reset()
+        cfg = LocalizerConfig(update_min_move_m=move, update_min_turn_deg=0.5 if move else 0.0)
+        loc = Localizer(robot, cfg, geo.compose(w2f, start))
+        fused_standing = 0
+        for k, cmd in enumerate([np.array([3.0, 3.0])] * 100 + [np.zeros(2)] * 200):
+            out = loc.step(frame.wheel_angles, frame.sonar_ranges)
+            if k == 110:
+                before = math.degrees(math.sqrt(out.cov_f0[2, 2]))
+            if k > 110:
+                fused_standing += len(out.fused) + len(out.headings)
+            frame = sim.step(cmd)
+        after = math.degrees(math.sqrt(loc.ekf.cov[2, 2]))
+        sd[move] = (fused_standing, before, after)
+    n, before, after = sd[0.01]
+    assert n == 0 and after == pytest.approx(before, rel=1e-6)
+    n_off, before_off, after_off = sd[0.0]
+    assert n_off > 0 and after_off < 0.9 * before_off
