@@ -269,6 +269,29 @@ def turn_contact_deg(
     return float(np.degrees(angles[np.argmax(hit)])) if hit.any() else math.inf
 
 
+class _Track:
+    """Times and positions (t, x, y) since a reset, read every period by the stuck-on-one-spot
+    test: rows [start, end) of one array that grows when full."""
+
+    def __init__(self, capacity: int = 512):
+        self.rows = np.empty((capacity, 3))
+        self.start = self.end = 0
+
+    def clear(self) -> None:
+        self.start = self.end = 0
+
+    def append(self, t: float, x: float, y: float) -> None:
+        if self.end == len(self.rows):
+            n = self.end - self.start
+            if 2 * n > len(self.rows):
+                self.rows = np.concatenate([self.rows[self.start :], np.empty_like(self.rows)])
+            else:
+                self.rows[:n] = self.rows[self.start : self.end].copy()
+            self.start, self.end = 0, n
+        self.rows[self.end] = (t, x, y)
+        self.end += 1
+
+
 class _Escape:
     """Back off (if the rear is clear), then turn in place: the way the remembered echoes let
     the body turn farther (``turn_contact_deg``), or when both are free, or equally blocked,
@@ -366,7 +389,7 @@ class Navigator:
         self._odom: np.ndarray | None = None
         self._best_progress = math.inf
         self._progress_t = 0.0
-        self._track: deque[tuple[float, float, float]] = deque()  # (t, x, y) since the reset
+        self._track = _Track()  # (t, x, y) since the reset
         # Approach fixes on the way (``_place_fix``): the last readings, the periods until the
         # next try, the pose's covariance and the places' models with their frames.
         self._place_hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=30)
@@ -827,15 +850,16 @@ class Navigator:
         """Whether the robot stayed within ``stuck_radius_m`` of its position for the last
         ``stuck_s``, more than ``stuck_far_m`` from the goal."""
         track, cfg = self._track, self.cfg
-        track.append((t, float(pose[0]), float(pose[1])))
+        track.append(t, float(pose[0]), float(pose[1]))
         if cfg.stuck_radius_m <= 0 or goal_distance <= cfg.stuck_far_m:
             return False
-        if t - track[0][0] < cfg.stuck_s:
+        rows = track.rows
+        if t - rows[track.start, 0] < cfg.stuck_s:
             return False
-        while t - track[1][0] >= cfg.stuck_s:
-            track.popleft()
-        xy = np.array([p[1:] for p in track])
-        return bool(np.all(np.hypot(*(xy - pose[:2]).T) < cfg.stuck_radius_m))
+        while t - rows[track.start + 1, 0] >= cfg.stuck_s:
+            track.start += 1
+        w = rows[track.start : track.end]
+        return bool(np.all(np.hypot(w[:, 1] - pose[0], w[:, 2] - pose[1]) < cfg.stuck_radius_m))
 
     def _check_stuck(
         self, progress: float, ranges, pose, t: float, events, goal_distance: float

@@ -127,3 +127,19 @@ def test_a_dance_on_one_spot_counts_as_stuck_whatever_the_progress_measure(robot
             assert fired and 10.0 <= fired[0] < 10.0 + 2 * dt  # once the window is full
         else:
             assert not fired  # 2 cm/s leaves the 0.1 m circle; at the goal it never fires
+
+
+def test_the_spot_track_keeps_its_window_as_it_grows():
+    from navigation.navigator import _Track
+
+    tr = _Track(capacity=8)
+    for k in range(30):  # never read: it grows (8 -> 16 -> 32 rows)
+        tr.append(0.1 * k, float(k), 0.0)
+    assert len(tr.rows) == 32 and list(tr.rows[tr.start : tr.end, 1]) == list(range(30))
+    tr.start = 28  # the test dropped the oldest; when full, the window moves to the front
+    for k in range(30, 34):
+        tr.append(0.1 * k, float(k), 0.0)
+    assert len(tr.rows) == 32 and tr.start == 0
+    assert list(tr.rows[tr.start : tr.end, 1]) == list(range(28, 34))
+    tr.clear()
+    assert tr.end == tr.start == 0
