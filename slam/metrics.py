@@ -24,8 +24,9 @@ def echo_oracle_errors(
     """Position errors [m] (N,) of an estimator told the true pose at every reading with an
     echo and dead-reckoning by ``odometry`` in between; NaN where ``ok`` is False. Between two
     echoes no sonar reading carries information (but for the absence of echoes), so this is
-    about the least error a sonar filter fed by this odometry can have on this path: the drift
-    of the echo-free stretches. The first ``ok`` row is told too.
+    what the echo-free stretches of this path cost a sonar filter fed by this odometry: an
+    optimistic reference, since a filter learns less from an echo than the whole pose. The
+    first ``ok`` row is told too.
 
     ``truth``, ``odometry``: (N, 3) poses in one frame each; ``echo``: (N,) any finite range;
     ``ok``: (N,) the rows where the estimate being judged exists."""

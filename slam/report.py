@@ -241,10 +241,11 @@ def report_markdown(
     )
     if np.isfinite(oracle).any():
         out += [
-            f"The echo oracle — told the true pose at every reading with an echo, dead "
-            f"reckoning in between, over the EKF's steps (about the least ATE a sonar filter "
-            f"can have on these paths) — has an ATE RMSE of {np.nanmedian(oracle):.3f} m "
-            f"({np.nanmin(oracle):.3f}–{np.nanmax(oracle):.3f}).",
+            "The echo oracle — told the true pose at every reading with an echo, dead "
+            "reckoning in between, over the EKF's steps (what the echo-free stretches alone "
+            "cost: a sonar filter learns less from an echo than the whole pose) — has an ATE "
+            f"RMSE of {np.nanmedian(oracle):.3f} m ({np.nanmin(oracle):.3f}–"
+            f"{np.nanmax(oracle):.3f}).",
             "",
         ]
     out += [
