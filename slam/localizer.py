@@ -119,14 +119,18 @@ class LocalizerConfig(StrictModel):
     )
     reuse_exponent: float = Field(0.5, ge=0, le=1, description="R is inflated by reuse^this")
     update_min_move_m: float = Field(
-        0.01,
+        0.0,
         ge=0,
         description="the EKF takes an extraction's lines only once the robot has moved this "
-        "since the last it took, or turned update_min_turn_deg: standing still, the buffer's "
-        "walls come back with the same odometry drift each time, which re-fused shrank the "
-        "heading sigma from 0.9 to 0.5 deg with the estimate 4 deg off (tour seed 36)",
+        "since the last it took, or turned update_min_turn_deg (0 and 0: always). Standing "
+        "still, the buffer's walls come back with the same odometry drift each time, which "
+        "re-fused shrank the heading sigma from 0.9 to 0.5 deg with the estimate 4 deg off "
+        "(tour seed 36); 0.01 m / 0.5 deg brings the truth-driven tours' mean NEES of seeds "
+        "20-39 from 5.35 to 4.50, but with the EKF driving costs the spurious-echo and "
+        "kidnapping runs goals (171 -> 159 and 171 -> 167 of 180; README, 'Localisation'), "
+        "so it is off",
     )
-    update_min_turn_deg: float = Field(0.5, ge=0, description="... or turned this")
+    update_min_turn_deg: float = Field(0.0, ge=0, description="... or turned this")
     map_add_min_points: int = Field(60, ge=2)
     map_add_min_length_m: float = Field(1.5, gt=0)
     map_snap_deg: float = Field(4.0, ge=0, description="snap new walls to the F0 axes within")
