@@ -459,15 +459,16 @@ class Localizer:
     def _moved_since_update(self) -> bool:
         """Whether the odometry moved ``update_min_move_m`` or turned ``update_min_turn_deg``
         since the EKF last took lines."""
-        last = self._update_pose
-        if last is None:
-            return True
-        now = self.odometry.pose
-        return bool(
-            math.hypot(now[0] - last[0], now[1] - last[1]) >= self.cfg.update_min_move_m
-            or abs(geo.wrap_angle(float(now[2] - last[2])))
-            >= math.radians(self.cfg.update_min_turn_deg)
+        last, cfg = self._update_pose, self.cfg
+        return last is None or self._odometry_moved(
+            last, cfg.update_min_move_m, cfg.update_min_turn_deg
         )
+
+    def _odometry_moved(self, then: np.ndarray, min_m: float, min_deg: float) -> bool:
+        """Whether dead reckoning moved ``min_m`` or turned ``min_deg`` since it was at the
+        odometry pose ``then``."""
+        rel = geo.compose(geo.inverse(then), self.odometry.pose)
+        return bool(np.hypot(*rel[:2]) >= min_m or abs(rel[2]) >= math.radians(min_deg))
 
     def _diverged(self, out: LocalizerOutput) -> None:
         """The innovations say the estimate may be lost. Lines alone cannot say where the
@@ -638,11 +639,8 @@ class Localizer:
         anything: then it gives way to the next)."""
         if self._k - prev[3] > self.cfg.fix_confirm_readings:
             return True
-        rel = geo.compose(geo.inverse(prev[2]), self.odometry.pose)
-        return bool(
-            np.hypot(*rel[:2]) >= self.cfg.lost_confirm_move_m
-            or abs(rel[2]) >= math.radians(self.cfg.lost_confirm_move_deg)
-        )
+        cfg = self.cfg
+        return self._odometry_moved(prev[2], cfg.lost_confirm_move_m, cfg.lost_confirm_move_deg)
 
     def _fixes_agree(self, prev: tuple, z: np.ndarray, tol_m: float, tol_deg: float) -> bool:
         """Whether the pose fix ``prev`` (F0 pose, covariance, odometry pose and reading count
