@@ -250,9 +250,17 @@ class DoorPass:
         left = float(rel @ np.array([-self.normal[1], self.normal[0]]))
         return left, along
 
-    def cross(self, pose: np.ndarray, ranges: np.ndarray, odom: np.ndarray | None = None) -> Output:
+    def cross(
+        self,
+        pose: np.ndarray,
+        ranges: np.ndarray,
+        odom: np.ndarray | None = None,
+        estimate: np.ndarray | None = None,
+    ) -> Output:
         """One period of the crossing. ``odom``: dead reckoning (it gives the approach fix
-        the shape of its window, which an estimate's correction would break)."""
+        the shape of its window, which an estimate's correction would break). ``estimate``:
+        the localiser's pose when ``pose`` is another (the oracle): the approach fix is taken
+        around it (default: ``pose``)."""
         lateral, along = self.lateral_error(pose)
         if along >= self.exit_s:
             self.phase = "done"
@@ -270,7 +278,10 @@ class DoorPass:
             self._located = False
             self._ahead = Confirm(self._confirm_steps)
             return Output(0.0, 0.0, events=[("door_blocked", blocked)])
-        approach_fix = self._locate(pose, ranges, along, odom)
+        if estimate is None:
+            approach_fix = self._locate(pose, ranges, along, odom)
+        else:
+            approach_fix = self._locate(estimate, ranges, self.lateral_error(estimate)[1], odom)
         # Between the posts both side sonars see the frame: their difference is twice the
         # lateral offset, measured, not estimated.
         left = min(ranges[LEFT_FRONT], ranges[LEFT_REAR])

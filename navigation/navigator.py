@@ -125,7 +125,7 @@ class NavigationConfig(StrictModel):
         0.1,
         gt=0,
         description="... tried while the estimate's position std (its larger axis) exceeds "
-        "this; a pose given without a covariance (the oracle, dead reckoning) never asks",
+        "this; none without a covariance (the pipeline gives the EKF's, whatever drives)",
     )
     lost_fix_search_m: float = Field(
         0.75,
@@ -387,6 +387,7 @@ class Navigator:
         self._mem_pose: np.ndarray | None = None
         self._mem_to_pose: np.ndarray | None = None
         self._odom: np.ndarray | None = None
+        self._est: np.ndarray | None = None  # the localiser's estimate (``update``)
         self._best_progress = math.inf
         self._progress_t = 0.0
         self._track = _Track()  # (t, x, y) since the reset
@@ -515,6 +516,7 @@ class Navigator:
         odom_pose: np.ndarray | None = None,
         pose_cov: np.ndarray | None = None,
         lost: bool = False,
+        estimate: np.ndarray | None = None,
     ) -> NavCommand:
         """One control period. ``odom_pose``: dead reckoning in the frame of ``pose`` (it
         drifts but never jumps). With it, the door passes' approach fixes take the shape of
@@ -523,16 +525,21 @@ class Navigator:
         estimate moves every remembered echo with the robot instead of leaving them where the
         old estimate put them. ``pose_cov``: the estimate's covariance (3 x 3), when it has
         one; an uncertain estimate asks for approach fixes on the way to a doorway. ``lost``:
-        the estimate's filter says it has lost track (``lost_fix_search_m``)."""
+        the estimate's filter says it has lost track (``lost_fix_search_m``). ``estimate``:
+        the localiser's pose in the frame of ``pose`` when the navigator drives with another
+        one (the oracle, dead reckoning): the fixes and the scene check, which serve the
+        localiser, are then worked out around it and ``pose_cov`` is its covariance (default:
+        ``pose`` is the estimate)."""
         self._k += 1
         self._odom = odom_pose
+        self._est = est = pose if estimate is None else estimate
         lost = lost and pose_cov is not None
         if lost and not self._lost:
             self._lost_tries = 0
         self._pose_cov, self._lost = pose_cov, lost
         verdict = None
         if self.scene_check is not None and pose_cov is not None and odom_pose is not None:
-            verdict = self.scene_check.update(odom_pose, ranges, pose, lost)
+            verdict = self.scene_check.update(odom_pose, ranges, est, lost)
         if odom_pose is None or self.cfg.memory_frame == "pose":
             self._mem_pose, self._mem_to_pose = pose, None
         else:
@@ -549,9 +556,9 @@ class Navigator:
                 if self._lost_fixes() and self._place_k != self._k and cmd.position_fix is None:
                     # Not on the way to a goal (door crossings, behaviours): the lost fixes
                     # alone. (On the way, ``_place_fix`` tries them.)
-                    window = self._place_window(pose, ranges)
+                    window = self._place_window(est, ranges)
                     if window is not None:
-                        cmd.position_fix = self._lost_fix(pose, *window)
+                        cmd.position_fix = self._lost_fix(est, *window)
                         cmd.position_fix_confirm = cmd.position_fix is not None
                 return cmd
             self._start(t, pose, ranges, events)
@@ -588,7 +595,7 @@ class Navigator:
                 self.posture.set_goal(door.staging, 0.04, 3.0)
                 self._reset_progress(t)
                 return self._goto(pose, ranges, t, events)
-            o = door.cross(pose, ranges, self._odom)
+            o = door.cross(pose, ranges, self._odom, self._est)
             if o.done:
                 out.status, out.t_end = "reached", t
                 events.append(Event(t, "door_passed", f"doorway '{task.name}' crossed"))
@@ -669,7 +676,7 @@ class Navigator:
             cmd = self._command(ref.v, ref.omega, ref.rho, "posture")
         if self._check_stuck(progress, ranges, pose, t, events, ref.rho):
             return None
-        cmd.position_fix = self._place_fix(pose, ranges)
+        cmd.position_fix = self._place_fix(self._est, ranges)
         cmd.position_fix_confirm = cmd.position_fix is not None
         return cmd
 

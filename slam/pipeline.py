@@ -443,8 +443,10 @@ def run(
                     navigator.set_known_walls(walls)
             odom_f0_now = geo.compose(localizer.f0_from_odom, est.odom_pose)
             pose = {"ekf": est.pose_f0, "truth": true_f0, "odometry": odom_f0_now}[source]
-            cov = est.cov_f0 if source == "ekf" else None
-            command = navigator.update(pose, sonar, frame.t, odom_f0_now, cov, localizer.lost)
+            # Whoever drives, the fixes and the scene check serve the EKF: around its estimate.
+            command = navigator.update(
+                pose, sonar, frame.t, odom_f0_now, est.cov_f0, localizer.lost, est.pose_f0
+            )
             done = navigator.done
             if command.scene_check is not None:
                 kind, text = command.scene_check

@@ -195,10 +195,11 @@ def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot
     assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
 
 
-def _goal_run(advrob, robot, cov, steps=45):
+def _goal_run(advrob, robot, cov, steps=45, offset=(0.2, -0.15, 4.0), oracle=False):
     """The navigator heading for ghost_default (0.8 m from the partition, beside a plant),
-    its estimate 25 cm and 4 deg off while the robot creeps towards the goal: the first
-    command with a fix and the true pose then (None, None: no fix)."""
+    its estimate 25 cm and 4 deg off (``offset``: x, y, deg) while the robot creeps towards
+    the goal: the first command with a fix and the true pose then (None, None: no fix).
+    ``oracle``: the navigator drives with the true pose and is given the estimate beside."""
     f0 = advrob.f0_pose
     goal = geo.compose(f0, advrob.scene.goal("ghost_default").as_array())
     faces = advrob.faces_near(goal[:2], 2.0, np.zeros(3))
@@ -209,12 +210,17 @@ def _goal_run(advrob, robot, cov, steps=45):
     sonar = SonarModel(SONAR, advrob.sonar)
     mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
     true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
-    offset = np.array([0.2, -0.15, math.radians(4.0)])
+    offset = np.array([offset[0], offset[1], math.radians(offset[2])])
     rng = np.random.default_rng(3)
     for k in range(steps):
         true = _drive(true, 0.1, 0.0)
         ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
-        cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov)
+        if oracle:
+            cmd = nav.update(
+                true.copy(), ranges, 0.05 * k, true.copy(), cov, estimate=true + offset
+            )
+        else:
+            cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov)
         if cmd.position_fix is not None:
             return cmd, true
     return None, None
@@ -223,8 +229,8 @@ def _goal_run(advrob, robot, cov, steps=45):
 def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
     """A goal beside a plant and the partition: with an uncertain estimate the navigator
     matches the last 30 readings against the scene's faces around the goal and returns the
-    pose, to be confirmed before it may re-localise; an estimate without a covariance (the
-    oracle) never asks."""
+    pose, to be confirmed before it may re-localise; a pose without a covariance never
+    asks."""
     cov = np.diag([0.2**2, 0.2**2, math.radians(5.0) ** 2])
     cmd, true = _goal_run(advrob, robot, cov)
     assert cmd is not None and cmd.position_fix_confirm
@@ -235,6 +241,20 @@ def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
     assert _goal_run(advrob, robot, None)[0] is None
     confident = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])  # below place_fix_sigma_m
     assert _goal_run(advrob, robot, confident)[0] is None
+
+
+def test_the_fixes_serve_the_estimate_whatever_drives(advrob, robot):
+    """Driving with the true pose (the oracle) and given the localiser's uncertain estimate
+    beside it, the navigator takes the place fix around the estimate, as when the estimate
+    drives: the same fix. With the estimate 2.5 m off, away from the goal's surroundings,
+    none, though the true pose is beside the goal."""
+    cov = np.diag([0.2**2, 0.2**2, math.radians(5.0) ** 2])
+    cmd, true = _goal_run(advrob, robot, cov, oracle=True)
+    ref, _ = _goal_run(advrob, robot, cov)
+    assert cmd is not None and cmd.position_fix_confirm
+    np.testing.assert_array_equal(cmd.position_fix[0], ref.position_fix[0])
+    assert np.hypot(*(cmd.position_fix[0][:2] - true[:2])) < 0.03
+    assert _goal_run(advrob, robot, cov, offset=(-2.5, 0.0, 0.0), oracle=True)[0] is None
 
 
 OFF = np.array([-0.3, 0.27, math.radians(15.0)])  # a lost estimate's error: 40 cm, 15 deg
