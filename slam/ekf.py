@@ -240,10 +240,14 @@ class LineEKF:
                 m.t0, m.t1 = min(m.t0, float(t.min())), max(m.t1, float(t.max()))
         return done
 
-    def update_heading(self, lines: list[Line]) -> list[tuple[int, float, float]]:
+    def update_heading(
+        self, lines: list[Line], max_rad: float | None = None
+    ) -> list[tuple[int, float, float]]:
         """Heading-only updates from lines along the F0 axes (an orthogonal building): the
         line's normal in F0 is taken to be the nearest quarter turn. Returns (index, NIS,
-        axis) of the lines fused; the others failed the 1-dof gate."""
+        axis) of the lines fused; the others failed the 1-dof gate or lie more than
+        ``max_rad`` (default ``heading_max_rad``) off their axis."""
+        max_rad = self.heading_max_rad if max_rad is None else max_rad
         done = []
         for i, obs in enumerate(lines):
             axis = round((obs.alpha + self.pose[2]) / (math.pi / 2)) * (math.pi / 2)
@@ -251,7 +255,7 @@ class LineEKF:
             R = obs.cov[:1, :1]
             v = wrap_angle(obs.alpha - (axis - self.pose[2]))
             S = float((H @ self.kf.P @ H.T + R)[0, 0])
-            if v * v / S > self.heading_gate or abs(v) > self.heading_max_rad:
+            if v * v / S > self.heading_gate or abs(v) > max_rad:
                 continue
             self.kf.update(
                 np.array([[obs.alpha]]),

@@ -151,14 +151,14 @@ class LocalizerConfig(StrictModel):
     )
     axis_heading_gate: float = Field(6.63, gt=0, description="chi-square gate, 1 dof (99 %)")
     axis_heading_max_deg: float = Field(
-        180.0,
+        3.0,
         gt=0,
-        description="... and at most this far from the nearest axis (180: no limit). A poorly "
-        "fitted edge a few degrees off the axes can pass the chi-square gate (tour seed 0: "
-        "three such lines turned the estimate 10 deg the wrong way); 3 deg keeps them out and "
-        "brings the mean NEES of the tour into its band, but a heading the filter must win "
-        "back after a kidnapping or an encoder glitch is then refused too (README, "
-        "'Localisation')",
+        description="... and, while the filter is not lost, at most this far from the nearest "
+        "axis (180: no limit). A furniture face or a poorly fitted edge a few degrees off the "
+        "axes can pass the chi-square gate when the heading is uncertain (tour seed 26: right "
+        "after a lost fix, heading std 3.8 deg, a line 8 deg off its axis turned the estimate "
+        "8 deg the wrong way); while lost the gate alone decides, since the heading may be "
+        "far off (README, 'Localisation')",
     )
     door_fix: bool = Field(
         True,
@@ -435,7 +435,8 @@ class Localizer:
         rest = [lines[i] for i in rest_idx]
         fitted = set(matched)
         if self.cfg.axis_heading:
-            done = self.ekf.update_heading(rest)
+            # A lost filter's heading may be far off: no limit then, only the gate.
+            done = self.ekf.update_heading(rest, math.inf if self.lost else None)
             out.headings = [(rest[i], axis) for i, _, axis in done]
             fitted |= {rest_idx[i] for i, _, _ in done}
         consistent = bool(out.fused or out.headings)

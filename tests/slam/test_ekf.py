@@ -176,6 +176,10 @@ def test_a_poorly_fitted_line_a_few_degrees_off_the_axes_is_no_heading_update(ro
     assert abs(free.pose[2] - truth[2]) > math.radians(2)
     limited = LineEKF(truth.copy(), cov, robot, OdometryConfig(), heading_max_rad=math.radians(3))
     assert limited.update_heading([line]) == []
+    assert limited.pose[2] == truth[2]
+    # A lost filter (the localiser lifts the limit) takes it, as without one.
+    assert len(limited.update_heading([line], math.inf)) == 1
+    limited = LineEKF(truth.copy(), cov, robot, OdometryConfig(), heading_max_rad=math.radians(3))
     wall = MapLine(math.pi / 2, 5.0)
     z, _ = predict_line(truth + np.array([0, 0, math.radians(2)]), wall)
     seen = Line(float(z[0]), float(z[1]), sigma, 60, -0.6, 0.6)

@@ -328,3 +328,33 @@ def test_standing_still_the_same_walls_are_not_fused_again(robot, small_room):
     assert n == 0 and after == pytest.approx(before, rel=1e-6)
     n_off, before_off, after_off = sd[0.0]
     assert n_off > 0 and after_off < 0.9 * before_off
+
+
+def test_the_axis_heading_limit_holds_only_while_tracking(robot, small_room):
+    """Axis headings more than ``axis_heading_max_deg`` (3 deg) off their axis are refused
+    while the filter tracks (a furniture face a few degrees off the axes) but not while it
+    is lost, when the heading itself may be far off: the localiser lifts the limit."""
+    from sim.simulator import Simulator
+    from slam.config import RunConfig
+
+    w2f = geo.inverse(small_room.f0_pose)
+    start = np.array([0.45, 0.5, math.pi / 2])
+    sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
+    frame = sim.reset()
+    loc = Localizer(robot, LocalizerConfig(), geo.compose(w2f, start))
+    assert loc.ekf.heading_max_rad == pytest.approx(math.radians(3.0))
+    limits = []
+    update_heading = loc.ekf.update_heading
+
+    def spy(lines, max_rad=None):
+        limits.append((loc.lost, max_rad))
+        return update_heading(lines, max_rad)
+
+    loc.ekf.update_heading = spy
+    for k in range(120):
+        if k == 60:
+            loc.declare_lost()
+        loc.step(frame.wheel_angles, frame.sonar_ranges)
+        frame = sim.step(np.array([3.0, 3.0]))
+    assert {False, True} <= {lost for lost, _ in limits}
+    assert all(m == (math.inf if lost else None) for lost, m in limits)
