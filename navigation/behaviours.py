@@ -278,10 +278,8 @@ class DoorPass:
             self._located = False
             self._ahead = Confirm(self._confirm_steps)
             return Output(0.0, 0.0, events=[("door_blocked", blocked)])
-        if estimate is None:
-            approach_fix = self._locate(pose, ranges, along, odom)
-        else:
-            approach_fix = self._locate(estimate, ranges, self.lateral_error(estimate)[1], odom)
+        est = pose if estimate is None else estimate
+        approach_fix = self._locate(est, ranges, self.lateral_error(est)[1], odom)
         # Between the posts both side sonars see the frame: their difference is twice the
         # lateral offset, measured, not estimated.
         left = min(ranges[LEFT_FRONT], ranges[LEFT_REAR])
