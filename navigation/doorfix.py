@@ -300,14 +300,25 @@ class SceneCheck:
         self._since = 0  # readings since the last check
         self._row = 0  # checks in a row that say the other state
         self._lost = False
+        self._models: dict[bytes, DoorModel] = {}
+        self._models_max = 256
 
     def explained(self, pose: np.ndarray) -> tuple[int, int]:
         """(echoes explained, echoes read) of the window, its last reading at ``pose``."""
         frames = np.array([h[0] for h in self._hist])
         ranges = np.array([h[1] for h in self._hist])
-        model = DoorModel.around(self.faces, pose[:2], self.radius_m, self.sonar, self.mounts)
-        if model is None:
+        near = geo.segments_near(self.faces[:, 0], self.faces[:, 1], pose[:2], self.radius_m)
+        if not near.any():
             return 0, int(np.isfinite(ranges).sum())
+        # The model of the faces within reach, kept for the next checks with the same ones.
+        key = np.packbits(near).tobytes()
+        model = self._models.get(key)
+        if model is None:
+            if len(self._models) >= self._models_max:
+                self._models.pop(next(iter(self._models)))  # the oldest
+            model = DoorModel(0.0, 0.0, self.sonar, self.mounts, faces=self.faces[near],
+                              all_around=True)  # fmt: skip
+            self._models[key] = model
         rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
         return model.explained(pose, rel, ranges)
 

@@ -173,6 +173,22 @@ def _many_kernel(poses, mounts, seg, half, cos_inc, r_min, r_max, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def _near_rows(seg, x, y, reach2, out) -> int:
+    """Copies into ``out`` the rows of ``seg`` whose segment passes within sqrt(``reach2``) of
+    the point (x, y); returns how many."""
+    n = 0
+    for k in range(seg.shape[0]):
+        # The segment's point nearest (x, y): A + t D with t = ((p - A) . D) / |D|^2 in [0, 1].
+        t = min(max(((x * seg[k, 2] + y * seg[k, 3]) - seg[k, 6]) * seg[k, 7], 0.0), 1.0)
+        px = seg[k, 0] + t * seg[k, 2] - x
+        py = seg[k, 1] + t * seg[k, 3] - y
+        if px * px + py * py <= reach2:
+            out[n, :] = seg[k, :]
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
 def _match_kernel(
     cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, bound, out
 ):
@@ -184,19 +200,41 @@ def _match_kernel(
     With ``bound`` > 0 a candidate's sum stops as soon as it exceeds ``bound`` times the
     lowest complete sum so far: every sum at or below ``bound`` times the final minimum is
     then exact (and summed in the same order), every other one is a partial sum above that.
+
+    Each reading is taken against the segments within the ring's reach of its body pose
+    only (range limit plus the farthest mount, picked from those within reach of the
+    candidate's whole window): a reading is the nearest echo among the segments in its cones,
+    whatever their order, so leaving out those no cone reaches changes nothing.
     """
     pr = np.empty(mounts.shape[0])
     p = np.empty(3)
+    ring = 0.0
+    for i in range(mounts.shape[0]):
+        ring = max(ring, math.hypot(mounts[i, 0], mounts[i, 1]))
+    window = 0.0
+    for k in range(rel.shape[0]):
+        window = max(window, math.hypot(rel[k, 0], rel[k, 1]))
+    # A margin far above rounding, far below a sonar's resolution.
+    reach = r_max + ring + 1e-6
+    reach_window2 = (reach + window) ** 2
+    reach2 = reach * reach
+    around = np.empty_like(seg)  # within reach of the candidate's window
+    near = np.empty_like(seg)  # within reach of one reading's body pose
+    n_around = 0
     best = np.inf
     for c in range(cands.shape[0]):
+        cx, cy = cands[c, 0], cands[c, 1]
+        if c == 0 or cx != cands[c - 1, 0] or cy != cands[c - 1, 1]:
+            n_around = _near_rows(seg, cx, cy, reach_window2, around)
         cc, sc = math.cos(cands[c, 2]), math.sin(cands[c, 2])
         limit = bound * best if bound > 0.0 else np.inf
         total = 0.0
         for k in range(rel.shape[0]):
-            p[0] = cands[c, 0] + cc * rel[k, 0] - sc * rel[k, 1]
-            p[1] = cands[c, 1] + sc * rel[k, 0] + cc * rel[k, 1]
+            p[0] = cx + cc * rel[k, 0] - sc * rel[k, 1]
+            p[1] = cy + sc * rel[k, 0] + cc * rel[k, 1]
             p[2] = cands[c, 2] + rel[k, 2]
-            _cone_kernel(p, mounts, seg, half, cos_inc, r_min, r_max, pr)
+            n = _near_rows(around[:n_around], p[0], p[1], reach2, near)
+            _cone_kernel(p, mounts, near[:n], half, cos_inc, r_min, r_max, pr)
             for i in range(mounts.shape[0]):
                 a, b = pr[i], ranges[k, i]
                 if math.isinf(a) and math.isinf(b):

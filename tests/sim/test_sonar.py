@@ -248,6 +248,32 @@ def test_match_costs_score_a_window_as_its_definition(advrob, robot):
     assert got.min() > 0 and np.ptp(got) > 10
 
 
+def test_match_costs_of_a_wide_search_read_every_segment_in_reach(advrob, robot):
+    # The kernel reads each reading against the segments within the ring's reach of its pose
+    # only: over a window curving across 1.2 m and candidates up to 0.75 m and 35 deg off
+    # (the lost fixes' search), among the main room's furniture, the costs are those of the
+    # definition over every segment of the scene.
+    model = SonarModel(SonarConfig(), advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    rng = np.random.default_rng(7)
+    last = np.array([-4.0, -1.0, 1.2])
+    s = np.linspace(-1.2, 0.0, 30)
+    rel = np.column_stack([s, 0.3 * s**2, 0.5 * s])  # a left turn into the last pose
+    truth = model.exact_many(mounts, geo.transform_poses(last, rel))
+    ranges = model.add_noise(truth, rng)
+    cands = last + rng.uniform(-1.0, 1.0, (300, 3)) * [0.75, 0.75, math.radians(35.0)]
+    got = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
+    want = []
+    for c in cands:
+        pred = model.exact_many(mounts, geo.transform_poses(c, rel))
+        fp, fm = np.isfinite(pred), np.isfinite(ranges)
+        with np.errstate(invalid="ignore"):
+            err = np.minimum(((pred - ranges) / 0.02) ** 2, 4.0)
+        want.append(np.where(fp & fm, err, np.where(fp != fm, 4.0, 0.0)).sum())
+    assert np.allclose(got, want, rtol=1e-12)
+    assert np.isfinite(truth).sum() > 30 and np.ptp(got) > 100
+
+
 def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(advrob, robot):
     # Cut short, a cost within bound x the minimum is the full one; every other stays above
     # bound x the minimum (the search's decisions cannot change). A window in front of the
