@@ -67,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="run configuration YAML for the sweep")
     p.add_argument("--scene", help="scene of the sweep (default: the config's)")
     p.add_argument("--duration", type=float, metavar="SECONDS", help="longest simulated time")
+    p.add_argument(
+        "--pose-source",
+        choices=("ekf", "truth", "odometry"),
+        help="what the sweep's robots drive with (default: the config's, the EKF)",
+    )
     p.add_argument("--workers", type=int, default=2, help="local processes for the sweep")
     dask = p.add_mutually_exclusive_group()
     dask.add_argument(
@@ -107,15 +112,24 @@ def _run_one(cfg_json: str, out_dir: str, rrd: bool) -> str:
     return out_dir
 
 
+def _overrides(args) -> dict:
+    """The sweep's command-line settings (None: the config's)."""
+    return {
+        "scene": args.scene,
+        "duration_s": args.duration,
+        "localisation.pose_source": args.pose_source,
+    }
+
+
 def _sweep_config(args):
-    base = load_config(args.config, {"scene": args.scene, "duration_s": args.duration})
+    base = load_config(args.config, _overrides(args))
     return base.model_copy(update={"log": base.log.model_copy(update={"rrd": args.rrd})})
 
 
 def sweep_jobs(args) -> list[Job]:
     """The runs ``--seeds`` or ``--sweep`` ask for (validated, nothing run yet)."""
     if args.sweep is not None:
-        jobs = load_sweep(args.sweep, {"scene": args.scene, "duration_s": args.duration})
+        jobs = load_sweep(args.sweep, _overrides(args))
     else:
         jobs = seed_jobs(_sweep_config(args), args.seeds, args.root_seed)
     log = {"rrd": args.rrd}

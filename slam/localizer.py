@@ -52,10 +52,10 @@ from slam.wallpair import PairAverage, pairs_seeing, parallel_pairs
 
 class LocalizerConfig(StrictModel):
     pose_source: str = Field(
-        "truth",
+        "ekf",
         pattern="^(ekf|truth|odometry)$",
-        description="what the navigator drives with: the EKF, the true pose (oracle) or "
-        "dead reckoning",
+        description="what the navigator drives with: the EKF (default), the true pose (an "
+        "oracle, to measure the estimator alone) or dead reckoning",
     )
     # The default drive's slip alone is 2.5e-5 m^2/m per wheel; its systematic wheel-radius and
     # track errors add to it. Of 2.5e-5, 4e-5 and 1e-4 (tour, 20 seeds), 4e-5 gave the lowest

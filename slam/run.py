@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="write into --out even if it exists (files of the same name are replaced)",
     )
+    p.add_argument(
+        "--pose-source",
+        choices=("ekf", "truth", "odometry"),
+        help="what the robot drives with: its EKF estimate (default), the true pose (an "
+        "oracle) or dead reckoning",
+    )
     p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
     p.add_argument(
         "--backend",
@@ -126,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": args.duration,
         "mission": args.mission,
         "backend": args.backend,
+        "localisation.pose_source": args.pose_source,
     }
     coppelia = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
     try:

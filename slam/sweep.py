@@ -54,7 +54,8 @@ def label(value: Any) -> str:
 
 
 def load_sweep(path: Path, overrides: dict[str, Any] | None = None) -> list[Job]:
-    """The runs of a sweep file, validated; ``overrides`` (scene, duration) apply to all."""
+    """The runs of a sweep file, validated; ``overrides`` (scene, duration, pose source)
+    apply to all."""
     spec = read_yaml(path, "sweep file")
     unknown = sorted(set(spec) - _KEYS)
     if unknown:

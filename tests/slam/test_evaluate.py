@@ -114,6 +114,21 @@ def test_bad_arguments(args, message, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_the_pose_source_applies_to_every_run_of_a_sweep(tmp_path):
+    # --pose-source over --seeds and over a sweep file (whose set leaves it alone); without
+    # it the runs drive with the EKF, the default.
+    from slam.evaluate import build_parser, sweep_jobs
+
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text("seeds: 2\ngrid:\n  navigation.avoider: [dwa, braitenberg]\n")
+    for given in (["--seeds", "3"], ["--sweep", str(sweep_file)]):
+        for source, want in ((None, "ekf"), ("truth", "truth"), ("odometry", "odometry")):
+            extra = [] if source is None else ["--pose-source", source]
+            jobs = sweep_jobs(build_parser().parse_args([*given, *extra]))
+            assert len(jobs) in (3, 4)
+            assert {j.cfg.localisation.pose_source for j in jobs} == {want}
+
+
 def test_sweep_seeds_are_distinct_and_reproducible():
     a = sweep_seeds(50, 7)
     assert a == sweep_seeds(50, 7) and len(set(a)) == 50

@@ -57,8 +57,15 @@ def test_run_folder_contents(small_run):
     assert np.allclose(np.diff(t), 0.05)
     # Starts at the scene's start, in F0: world (1, 2, 0 deg) -> F0 (2, 5, -90 deg).
     assert np.allclose(poses[0], [2.0, 5.0, -np.pi / 2], atol=1e-6)
-    # Ends at the last goal of the mission (east_up, F0 (3.0, 1.0, 0 deg)) within tolerance.
-    assert np.hypot(*(poses[-1, :2] - [3.0, 1.0])) < 0.02
+    # The EKF drives (the default): its estimate ends at the last goal of the mission
+    # (east_up, F0 (3.0, 1.0, 0 deg)) within tolerance, the true pose as far from it as the
+    # estimate's final error says.
+    assert metrics["localisation"]["pose_source"] == "ekf"
+    _, est = read_tum(small_run / "ekf.tum")
+    assert np.hypot(*(est[-1, :2] - [3.0, 1.0])) < 0.02
+    err = metrics["localisation"]["ekf_final_position_error_m"]
+    assert np.hypot(*(est[-1, :2] - poses[-1, :2])) == pytest.approx(err, abs=1e-4)
+    assert err < 0.15
 
 
 def test_rrd_has_the_expected_entities_and_steps(small_run):
@@ -124,6 +131,25 @@ def test_config_reproduces_the_run(small_run, tmp_path):
     assert not (out / "run.rrd").exists()
 
 
+def test_the_true_pose_drives_when_asked(small_run, tmp_path):
+    # --pose-source truth over the run's own config: the oracle drives, the config says so
+    # (and alone reproduces it), and the true pose ends at the last goal.
+    out = tmp_path / "truth"
+    args = ("--config", small_run / "config.yaml", "--pose-source", "truth", "--no-rrd", "-q")
+    proc = _run(*args, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    assert saved["localisation"]["pose_source"] == "truth"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["localisation"]["pose_source"] == "truth"
+    assert metrics["goals_reached"] == metrics["goals_total"] == 2
+    _, poses = read_tum(out / "truth.tum")
+    assert np.hypot(*(poses[-1, :2] - [3.0, 1.0])) < 0.02
+    again = tmp_path / "again"
+    assert _run("--config", out / "config.yaml", "--no-rrd", "-q", "--out", again).returncode == 0
+    assert (again / "truth.tum").read_text() == (out / "truth.tum").read_text()
+
+
 def test_existing_out_is_kept_without_force(small_run):
     before = {p.name: p.read_bytes() for p in small_run.iterdir()}
     proc = _run("--scene", "small_room", "--out", small_run)
@@ -142,6 +168,7 @@ def test_existing_out_is_kept_without_force(small_run):
         (["--scene", "nowhere"], "no such scene file or built-in scene"),
         (["--mission", "nope"], "mission: scene 'advrob' has no mission 'nope'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
+        (["--pose-source", "gps"], "argument --pose-source: invalid choice: 'gps'"),
     ],
 )
 def test_bad_arguments_give_one_line_and_exit_2(args, message, tmp_path):
@@ -197,7 +224,8 @@ def test_unstable_gains_run_when_allowed(tmp_path):
 def test_help_explains_every_option():
     proc = _run("--help")
     assert proc.returncode == 0
-    for opt in ["--scene", "--config", "--seed", "--duration", "--out", "--no-rrd", "--force"]:
+    for opt in ["--scene", "--config", "--seed", "--duration", "--out", "--no-rrd", "--force",
+                "--pose-source"]:  # fmt: skip
         assert opt in proc.stdout
 
 
