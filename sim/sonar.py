@@ -148,6 +148,13 @@ def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
         best = np.inf
         for k in range(seg.shape[0]):
             a0, a1, d0, d1 = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
+            # Both ends beyond one edge (by more than rounding): none of it is in the cone,
+            # as the clipping below would find, dearer.
+            la, ra = l0 * a0 + l1 * a1 - ls, r0 * a0 + r1 * a1 - rs
+            if (la > 1e-9 and la + l0 * d0 + l1 * d1 > 1e-9) or (
+                ra > 1e-9 and ra + r0 * d0 + r1 * d1 > 1e-9
+            ):
+                continue
             t_lo, t_hi = _edge_clip(l0, l1, ls, a0, a1, d0, d1, 0.0, 1.0)
             t_lo, t_hi = _edge_clip(r0, r1, rs, a0, a1, d0, d1, t_lo, t_hi)
             if t_lo > t_hi:
