@@ -102,13 +102,24 @@ class DoorModel:
         radius_m: float,
         sonar: SonarConfig,
         mounts: np.ndarray,
+        cache: dict[bytes, DoorModel] | None = None,
     ) -> DoorModel | None:
         """A place model (``all_around``) of the ``faces`` (K, 3, 2) within ``radius_m`` of
-        the point ``centre``, in their frame; None when there are none."""
+        the point ``centre``, in their frame; None when there are none. With ``cache`` (the
+        same ``faces``, sonar and mounts each time) a model of the same faces is built once
+        (the oldest of 256 given way)."""
         near = geo.segments_near(faces[:, 0], faces[:, 1], centre, radius_m)
         if not near.any():
             return None
-        return cls(0.0, 0.0, sonar, mounts, faces=faces[near], all_around=True)
+        key = np.packbits(near).tobytes()
+        model = None if cache is None else cache.get(key)
+        if model is None:
+            model = cls(0.0, 0.0, sonar, mounts, faces=faces[near], all_around=True)
+            if cache is not None:
+                if len(cache) >= 256:
+                    cache.pop(next(iter(cache)))
+                cache[key] = model
+        return model
 
     def predict(self, poses: np.ndarray) -> np.ndarray:
         """Noise-free readings (P, len(sonars)) of the forward-facing ``sonars`` at base
@@ -300,25 +311,17 @@ class SceneCheck:
         self._since = 0  # readings since the last check
         self._row = 0  # checks in a row that say the other state
         self._lost = False
-        self._models: dict[bytes, DoorModel] = {}
-        self._models_max = 256
+        self._models: dict[bytes, DoorModel] = {}  # by the faces in reach
 
     def explained(self, pose: np.ndarray) -> tuple[int, int]:
         """(echoes explained, echoes read) of the window, its last reading at ``pose``."""
         frames = np.array([h[0] for h in self._hist])
         ranges = np.array([h[1] for h in self._hist])
-        near = geo.segments_near(self.faces[:, 0], self.faces[:, 1], pose[:2], self.radius_m)
-        if not near.any():
-            return 0, int(np.isfinite(ranges).sum())
-        # The model of the faces within reach, kept for the next checks with the same ones.
-        key = np.packbits(near).tobytes()
-        model = self._models.get(key)
+        model = DoorModel.around(
+            self.faces, pose[:2], self.radius_m, self.sonar, self.mounts, self._models
+        )
         if model is None:
-            if len(self._models) >= self._models_max:
-                self._models.pop(next(iter(self._models)))  # the oldest
-            model = DoorModel(0.0, 0.0, self.sonar, self.mounts, faces=self.faces[near],
-                              all_around=True)  # fmt: skip
-            self._models[key] = model
+            return 0, int(np.isfinite(ranges).sum())
         rel = geo.transform_poses(geo.inverse(frames[-1]), frames)
         return model.explained(pose, rel, ranges)
 

@@ -242,6 +242,16 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--dask-local: expected a positive number, got {args.dask_local}")
     if (args.scheduler or args.dask_local) and not sweeping:
         return fail("--scheduler and --dask-local run sweeps: give --seeds or --sweep")
+    settings = (
+        ("--config", args.config),
+        ("--scene", args.scene),
+        ("--duration", args.duration),
+        ("--pose-source", args.pose_source),
+        ("--rrd", args.rrd or None),
+    )
+    given = [name for name, v in settings if v is not None]
+    if given and not sweeping:
+        return fail(f"{', '.join(given)}: settings of a sweep; give --seeds or --sweep")
     out = _out_dir(args)
     try:
         runs = [load_run(p) for p in args.runs]  # check every folder before writing anything

@@ -318,3 +318,25 @@ def test_the_scene_check_says_when_echoes_are_not_where_the_estimate_puts_them(a
     assert verdicts(np.array([0.03, -0.02, math.radians(1.0)])) == []
     assert verdicts(np.zeros(3), lost=True)[:1] == [(50, "found")]
     assert verdicts(OFF, lost=True) == []
+
+
+def test_a_place_model_is_built_once_for_the_same_faces_in_reach(advrob, robot):
+    """With a cache, the place model of the same faces in reach is the same object, the
+    faces of another place get their own, and a cached model reads a window as a fresh one."""
+    faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    goal = geo.compose(advrob.f0_pose, advrob.scene.goal("ghost_default").as_array())
+    cache: dict = {}
+    a = DoorModel.around(faces, goal[:2], 2.0, SONAR, mounts, cache)
+    assert DoorModel.around(faces, goal[:2] + 0.001, 2.0, SONAR, mounts, cache) is a
+    far = DoorModel.around(faces, goal[:2] + np.array([3.0, 0.0]), 2.0, SONAR, mounts, cache)
+    assert far is not a and len(cache) == 2
+    fresh = DoorModel.around(faces, goal[:2], 2.0, SONAR, mounts)
+    assert fresh is not a
+    sonar = SonarModel(SONAR, advrob.sonar)
+    rel = np.column_stack([-np.arange(30)[::-1] * 0.01, np.zeros(30), np.zeros(30)])
+    rng = np.random.default_rng(8)
+    ranges = np.array([sonar.add_noise(sonar.exact_mounted(mounts, p), rng)
+                       for p in geo.transform_poses(goal, rel)])  # fmt: skip
+    assert a.explained(goal, rel, ranges) == fresh.explained(goal, rel, ranges)
+    assert a.explained(goal, rel, ranges)[1] > 60

@@ -106,6 +106,8 @@ def test_an_existing_out_is_kept(sweep):
         (["--seeds", "2", "--workers", "0"], "--workers"),
         (["--seeds", "2", "--scene", "nowhere"], "nowhere"),
         (["--align", "sim3", "x"], "--align"),
+        (["--pose-source", "truth", "x"], "--pose-source: settings of a sweep"),
+        (["--config", "c.yaml", "--rrd", "x"], "--config, --rrd: settings of a sweep"),
     ],
 )
 def test_bad_arguments(args, message, tmp_path):
