@@ -225,6 +225,19 @@ def test_many_poses_read_as_each_pose_alone(advrob, robot):
     assert np.isfinite(many).sum() > 40
 
 
+def _costs_by_definition(model, mounts, cands, rel, ranges, sigma=0.02, cap=4.0):
+    """The window costs written out with numpy: the capped squared errors over every segment
+    of the model, an echo where the model has none (and the reverse) costing the cap."""
+    want = []
+    for c in cands:
+        pred = model.exact_many(mounts, geo.transform_poses(c, rel))
+        fp, fm = np.isfinite(pred), np.isfinite(ranges)
+        with np.errstate(invalid="ignore"):
+            err = np.minimum(((pred - ranges) / sigma) ** 2, cap)
+        want.append(np.where(fp & fm, err, np.where(fp != fm, cap, 0.0)).sum())
+    return np.array(want)
+
+
 def test_match_costs_score_a_window_as_its_definition(advrob, robot):
     # The compiled window score equals the capped squared errors written out with numpy,
     # echoes where the model has none (and the reverse) costing the cap.
@@ -237,14 +250,7 @@ def test_match_costs_score_a_window_as_its_definition(advrob, robot):
     ranges[3, 2], ranges[5, 7] = 0.4, np.inf  # an echo the model lacks, one it has
     cands = last + rng.normal(0.0, [0.1, 0.1, 0.1], (25, 3))
     got = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
-    want = []
-    for c in cands:
-        pred = model.exact_many(mounts, geo.transform_poses(c, rel))
-        fp, fm = np.isfinite(pred), np.isfinite(ranges)
-        with np.errstate(invalid="ignore"):
-            err = np.minimum(((pred - ranges) / 0.02) ** 2, 4.0)
-        want.append(np.where(fp & fm, err, np.where(fp != fm, 4.0, 0.0)).sum())
-    assert np.allclose(got, want, rtol=1e-12)
+    assert np.allclose(got, _costs_by_definition(model, mounts, cands, rel, ranges), rtol=1e-12)
     assert got.min() > 0 and np.ptp(got) > 10
 
 
@@ -263,14 +269,7 @@ def test_match_costs_of_a_wide_search_read_every_segment_in_reach(advrob, robot)
     ranges = model.add_noise(truth, rng)
     cands = last + rng.uniform(-1.0, 1.0, (300, 3)) * [0.75, 0.75, math.radians(35.0)]
     got = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
-    want = []
-    for c in cands:
-        pred = model.exact_many(mounts, geo.transform_poses(c, rel))
-        fp, fm = np.isfinite(pred), np.isfinite(ranges)
-        with np.errstate(invalid="ignore"):
-            err = np.minimum(((pred - ranges) / 0.02) ** 2, 4.0)
-        want.append(np.where(fp & fm, err, np.where(fp != fm, 4.0, 0.0)).sum())
-    assert np.allclose(got, want, rtol=1e-12)
+    assert np.allclose(got, _costs_by_definition(model, mounts, cands, rel, ranges), rtol=1e-12)
     assert np.isfinite(truth).sum() > 30 and np.ptp(got) > 100
 
 
