@@ -187,6 +187,13 @@ class LocalizerConfig(StrictModel):
         "one object, agreed within 10 cm on encoder-glitch seed 15)",
     )
     lost_confirm_deg: float = Field(2.5, gt=0, description="... and this in heading")
+    lost_confirm_readings: int = Field(
+        400,
+        ge=1,
+        description="... and is at most this many readings older (a lost robot's fixes come "
+        "sparse: on a long EKF-driven mission two right ones 20 s apart never met within "
+        "fix_confirm_readings, and the robot drove on lost)",
+    )
     lost_confirm_move_m: float = Field(
         0.05,
         ge=0,
@@ -583,21 +590,22 @@ class Localizer:
         carried over by the odometry since, agrees with it (taken at most
         ``fix_confirm_readings`` before); else it is refused and kept for the next. While the
         filter is ``lost`` its covariance says nothing of its error, so such a fix is not
-        gated at all: it re-localises when the one before it agrees within
-        ``lost_confirm_m`` and ``lost_confirm_deg`` (and ends the loss), else it is kept for
-        the next; one taken before the robot moved ``lost_confirm_move_m`` or turned
-        ``lost_confirm_move_deg`` since the one kept is refused, which stays kept."""
+        gated at all: it re-localises when the one before it, taken at most
+        ``lost_confirm_readings`` before, agrees within ``lost_confirm_m`` and
+        ``lost_confirm_deg`` (and ends the loss), else it is kept for the next; one taken
+        before the robot moved ``lost_confirm_move_m`` or turned ``lost_confirm_move_deg``
+        since the one kept is refused, which stays kept."""
         z = np.array(z, dtype=float)  # a copy: a pending fix keeps it
         pose = len(z) == 3
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
         what = ("place fix" if confirm else "door approach fix") if pose else "door fix"
         if confirm and pose and self.lost:
-            prev = self._pending_fix
-            if prev is not None and not self._moved_since(prev):
+            prev, within = self._pending_fix, self.cfg.lost_confirm_readings
+            if prev is not None and not self._moved_since(prev, within):
                 return "refused", f"{what} at {where} while lost: where the last one was"
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
-            if prev is None or not self._fixes_agree(prev, z, *tol):
+            if prev is None or not self._fixes_agree(prev, z, *tol, within):
                 return "refused", f"{what} at {where} while lost: kept to be confirmed"
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
@@ -614,7 +622,7 @@ class Localizer:
             prev = self._pending_fix
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.fix_confirm_m, self.cfg.fix_confirm_deg)
-            if prev is None or not self._fixes_agree(prev, z, *tol):
+            if prev is None or not self._fixes_agree(prev, z, *tol, self.cfg.fix_confirm_readings):
                 return "refused", f"{what} at {where} failed the gate ({100 * off:.0f} cm off)"
             self._pending_fix = None
         self.ekf.relocalise_position(z, cov)
@@ -634,22 +642,24 @@ class Localizer:
             "heading variance widened",
         )
 
-    def _moved_since(self, prev: tuple) -> bool:
+    def _moved_since(self, prev: tuple, within: int) -> bool:
         """Whether the robot moved ``lost_confirm_move_m`` or turned ``lost_confirm_move_deg``
-        by dead reckoning since the pose fix ``prev`` was taken (or it is too old to confirm
-        anything: then it gives way to the next)."""
-        if self._k - prev[3] > self.cfg.fix_confirm_readings:
+        by dead reckoning since the pose fix ``prev`` was taken (or it is more than ``within``
+        readings old, too old to confirm anything: then it gives way to the next)."""
+        if self._k - prev[3] > within:
             return True
         cfg = self.cfg
         return self._odometry_moved(prev[2], cfg.lost_confirm_move_m, cfg.lost_confirm_move_deg)
 
-    def _fixes_agree(self, prev: tuple, z: np.ndarray, tol_m: float, tol_deg: float) -> bool:
+    def _fixes_agree(
+        self, prev: tuple, z: np.ndarray, tol_m: float, tol_deg: float, within: int
+    ) -> bool:
         """Whether the pose fix ``prev`` (F0 pose, covariance, odometry pose and reading count
-        then), no older than ``fix_confirm_readings`` and moved by the odometry since, lies
+        then), no more than ``within`` readings older and moved by the odometry since, lies
         within ``tol_m`` and ``tol_deg`` of ``z``. (Not by the covariances: a place fix's is
         its RMS error, which its few wrong ones, 10-24 cm off, make wide.)"""
         z0, _, odom0, k0 = prev
-        if self._k - k0 > self.cfg.fix_confirm_readings:
+        if self._k - k0 > within:
             return False
         moved = geo.compose(z0, geo.compose(geo.inverse(odom0), self.odometry.pose))
         return bool(

@@ -263,6 +263,28 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     assert loc.position_fix(loc.ekf.pose + np.array([0.02, 0.0, 0.0]), R)[0] == "fused"
 
 
+def test_a_lost_filters_fixes_confirm_each_other_over_lost_confirm_readings(robot):
+    """While lost, the kept fix confirms a later one up to ``lost_confirm_readings`` readings
+    apart (a lost robot's fixes come sparse), beyond ``fix_confirm_readings``; after that it
+    gives way to the next, which is kept."""
+    start = np.array([4.3, 1.2, -math.pi / 2])
+    cfg = LocalizerConfig()
+    assert cfg.lost_confirm_readings > 2 * cfg.fix_confirm_readings
+    R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
+    still = np.zeros(2)
+    for wait, want in ((cfg.lost_confirm_readings - 10, "relocalised"),
+                       (cfg.lost_confirm_readings + 10, "refused")):  # fmt: skip
+        loc = Localizer(robot, cfg, start_f0=start)
+        loc.lost = True
+        fix = start + np.array([0.3, 0.2, math.radians(5.0)])
+        assert loc.position_fix(fix, R, confirm=True)[0] == "refused"  # kept
+        for _ in range(wait):
+            loc.step(still, np.full(robot.n_sonars, np.inf))
+        fix = fix + np.array([0.01, 0.0, _turn(loc, 6.0)])
+        assert loc.position_fix(fix, R, confirm=True)[0] == want
+        assert loc.lost == (want == "refused")
+
+
 def test_a_loss_declared_by_the_scene_check_ends_only_with_a_fix(small_room, robot):
     """Lines that fit the map end a loss the innovations declared; one the navigator's scene
     check declared (the echoes are not where the scene puts them) stays until a fix
