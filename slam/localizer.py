@@ -600,12 +600,12 @@ class Localizer:
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
         what = ("place fix" if confirm else "door approach fix") if pose else "door fix"
         if confirm and pose and self.lost:
-            prev, within = self._pending_fix, self.cfg.lost_confirm_readings
-            if prev is not None and not self._moved_since(prev, within):
+            prev = self._pending_fix
+            if prev is not None and not self._moved_since(prev):
                 return "refused", f"{what} at {where} while lost: where the last one was"
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
-            if prev is None or not self._fixes_agree(prev, z, *tol, within):
+            if prev is None or not self._fixes_agree(prev, z, *tol, self.cfg.lost_confirm_readings):
                 return "refused", f"{what} at {where} while lost: kept to be confirmed"
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
@@ -642,11 +642,12 @@ class Localizer:
             "heading variance widened",
         )
 
-    def _moved_since(self, prev: tuple, within: int) -> bool:
+    def _moved_since(self, prev: tuple) -> bool:
         """Whether the robot moved ``lost_confirm_move_m`` or turned ``lost_confirm_move_deg``
-        by dead reckoning since the pose fix ``prev`` was taken (or it is more than ``within``
-        readings old, too old to confirm anything: then it gives way to the next)."""
-        if self._k - prev[3] > within:
+        by dead reckoning since the lost filter's pose fix ``prev`` was taken (or it is more
+        than ``lost_confirm_readings`` old, too old to confirm anything: then it gives way to
+        the next)."""
+        if self._k - prev[3] > self.cfg.lost_confirm_readings:
             return True
         cfg = self.cfg
         return self._odometry_moved(prev[2], cfg.lost_confirm_move_m, cfg.lost_confirm_move_deg)
