@@ -136,8 +136,8 @@ class DoorModel:
     ) -> np.ndarray:
         """Cost (C,) of each candidate last pose (C, 3) in the door frame: the readings
         ``ranges`` (K, S) of the ring, taken at ``rel`` (K, 3) in the last one's frame,
-        against the model's from there; with ``bound``, exact only within ``bound`` times the
-        lowest (``SonarModel.match_costs``)."""
+        against the model's from there; with ``bound``, only those within ``bound`` times the
+        lowest, the others ``inf`` (``SonarModel.match_costs``)."""
         ranges = ranges[:, self.sonars]
         return self._model.match_costs(self._mounts, cands, rel, ranges, self.sigma_m, cap, bound)
 
@@ -205,6 +205,7 @@ class DoorModel:
             shape = tuple(len(a) for a in axes)
             grid = coarse.reshape(shape)
             local = np.flatnonzero(grid == minimum_filter(grid, size=3, mode="nearest"))
+            local = local[np.isfinite(coarse[local])]  # not those beyond 3 times the lowest
             local = local[np.argsort(coarse[local], kind="stable")[:minima]]
             refined = [self._refine(cands[i], step, rel3, ranges3) for i in local]
             best_each = [int(np.argmin(c)) for c, _ in refined]

@@ -125,51 +125,63 @@ def _edge_clip(e0, e1, es, a0, a1, d0, d1, t_lo, t_hi):
     return (t_lo, t_hi) if c0 >= 0.0 else (1.0, 0.0)
 
 
+@numba.njit(inline="always")
+def _cone_one(sx, sy, yaw, seg, half, cos2, r_min, r_max2):
+    """The reading of one sensor at (sx, sy) facing ``yaw`` against the rows of a
+    ``SegmentBatch``: its cone is the intersection of the half-planes {q : e . q <= 0} of its
+    two edges (outward normals e); a segment point A + t D lies inside when
+    e . (A - s) + t e . D <= 0 for both edges, an interval [t_lo, t_hi] of t. Its point
+    closest to the sensor is the foot of the perpendicular clamped into that interval."""
+    l0, l1 = -math.sin(yaw + half), math.cos(yaw + half)  # left edge's outward normal
+    r0, r1 = math.sin(yaw - half), -math.cos(yaw - half)  # right edge's
+    ls, rs = l0 * sx + l1 * sy, r0 * sx + r1 * sy
+    best = np.inf
+    for k in range(seg.shape[0]):
+        a0, a1, d0, d1 = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
+        # Both ends beyond one edge (by more than rounding): none of it is in the cone,
+        # as the clipping below would find, dearer.
+        la, ra = l0 * a0 + l1 * a1 - ls, r0 * a0 + r1 * a1 - rs
+        if (la > 1e-9 and la + l0 * d0 + l1 * d1 > 1e-9) or (
+            ra > 1e-9 and ra + r0 * d0 + r1 * d1 > 1e-9
+        ):
+            continue
+        t_lo, t_hi = _edge_clip(l0, l1, ls, a0, a1, d0, d1, 0.0, 1.0)
+        t_lo, t_hi = _edge_clip(r0, r1, rs, a0, a1, d0, d1, t_lo, t_hi)
+        if t_lo > t_hi:
+            continue
+        t = min(max(((sx * d0 + sy * d1) - seg[k, 6]) * seg[k, 7], t_lo), t_hi)
+        px = a0 + t * d0 - sx
+        py = a1 + t * d1 - sy
+        dist2 = px * px + py * py
+        if dist2 > r_max2 or dist2 >= best:
+            continue
+        h = seg[k, 8] - (sx * seg[k, 4] + sy * seg[k, 5])  # signed distance to the line
+        if dist2 * cos2 <= h * h * (1.0 + 1e-12):
+            best = dist2
+    r = math.sqrt(best)
+    return np.inf if r < r_min else r
+
+
+@numba.njit(inline="always")
+def _sensor_pose(pose, mount, c, s):
+    """(x, y, yaw) of a sensor mounted at ``mount`` on a body at ``pose`` (c, s: its yaw's
+    cosine and sine)."""
+    return (
+        pose[0] + c * mount[0] - s * mount[1],
+        pose[1] + s * mount[0] + c * mount[1],
+        pose[2] + mount[2],
+    )
+
+
 @numba.njit(cache=True, nogil=True)
 def _cone_kernel(pose, mounts, seg, half, cos_inc, r_min, r_max, out):
-    """Cone readings of sensors mounted at ``mounts`` (S, 3: x, y, yaw) on a body at ``pose``,
-    against the rows of a ``SegmentBatch``; readings closer than ``r_min`` are ``inf``.
-
-    For each sensor the cone is the intersection of the half-planes {q : e . q <= 0} of its two
-    edges (outward normals e); a segment point A + t D lies inside when
-    e . (A - s) + t e . D <= 0 for both edges, an interval [t_lo, t_hi] of t. Its point closest
-    to the sensor is the foot of the perpendicular clamped into that interval.
-    """
+    """Cone readings (``_cone_one``) of sensors mounted at ``mounts`` (S, 3: x, y, yaw) on a
+    body at ``pose``, against the rows of a ``SegmentBatch``; readings closer than ``r_min``
+    are ``inf``."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    r_max2 = r_max * r_max
-    cos2 = cos_inc * cos_inc
     for i in range(mounts.shape[0]):
-        sx = pose[0] + c * mounts[i, 0] - s * mounts[i, 1]
-        sy = pose[1] + s * mounts[i, 0] + c * mounts[i, 1]
-        yaw = pose[2] + mounts[i, 2]
-        l0, l1 = -math.sin(yaw + half), math.cos(yaw + half)  # left edge's outward normal
-        r0, r1 = math.sin(yaw - half), -math.cos(yaw - half)  # right edge's
-        ls, rs = l0 * sx + l1 * sy, r0 * sx + r1 * sy
-        best = np.inf
-        for k in range(seg.shape[0]):
-            a0, a1, d0, d1 = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
-            # Both ends beyond one edge (by more than rounding): none of it is in the cone,
-            # as the clipping below would find, dearer.
-            la, ra = l0 * a0 + l1 * a1 - ls, r0 * a0 + r1 * a1 - rs
-            if (la > 1e-9 and la + l0 * d0 + l1 * d1 > 1e-9) or (
-                ra > 1e-9 and ra + r0 * d0 + r1 * d1 > 1e-9
-            ):
-                continue
-            t_lo, t_hi = _edge_clip(l0, l1, ls, a0, a1, d0, d1, 0.0, 1.0)
-            t_lo, t_hi = _edge_clip(r0, r1, rs, a0, a1, d0, d1, t_lo, t_hi)
-            if t_lo > t_hi:
-                continue
-            t = min(max(((sx * d0 + sy * d1) - seg[k, 6]) * seg[k, 7], t_lo), t_hi)
-            px = a0 + t * d0 - sx
-            py = a1 + t * d1 - sy
-            dist2 = px * px + py * py
-            if dist2 > r_max2 or dist2 >= best:
-                continue
-            h = seg[k, 8] - (sx * seg[k, 4] + sy * seg[k, 5])  # signed distance to the line
-            if dist2 * cos2 <= h * h * (1.0 + 1e-12):
-                best = dist2
-        r = math.sqrt(best)
-        out[i] = np.inf if r < r_min else r
+        sx, sy, yaw = _sensor_pose(pose, mounts[i], c, s)
+        out[i] = _cone_one(sx, sy, yaw, seg, half, cos_inc * cos_inc, r_min, r_max * r_max)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -197,24 +209,24 @@ def _near_rows(seg, x, y, reach2, out) -> int:
 
 @numba.njit(cache=True, nogil=True)
 def _match_kernel(
-    cands, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, bound, out
+    cands, order, rel, ranges, mounts, seg, half, cos_inc, r_min, r_max, sigma, cap, bound, out
 ):
-    """For each candidate body pose (C, 3) of the last reading: the sum over the readings
-    ``ranges`` (K, S), taken at ``rel`` (K, 3) in the last one's frame, of the capped
-    squared error min(((predicted - read) / sigma)^2, cap), a reading with an echo where the
-    model has none or the reverse costing ``cap``; ``out`` (C,).
+    """For each candidate body pose (C, 3) of the last reading, taken in the order ``order``
+    (a permutation of range(C)): the sum over the readings ``ranges`` (K, S), taken at ``rel``
+    (K, 3) in the last one's frame, of the capped squared error
+    min(((predicted - read) / sigma)^2, cap), a reading with an echo where the model has none
+    or the reverse costing ``cap``; ``out`` (C,).
 
-    With ``bound`` > 0 a candidate's sum stops as soon as it exceeds ``bound`` times the
-    lowest complete sum so far: every sum at or below ``bound`` times the final minimum is
-    then exact (and summed in the same order), every other one is a partial sum above that.
+    With ``bound`` > 0 a candidate's sum stops, as ``inf``, as soon as it exceeds ``bound``
+    times the lowest complete sum so far (which is never below the final minimum): every sum
+    at or below ``bound`` times the final minimum is then exact, and summed in the same order
+    whatever ``order`` is. The sooner a low sum comes, the sooner the others stop.
 
     Each reading is taken against the segments within the ring's reach of its body pose
     only (range limit plus the farthest mount, picked from those within reach of the
     candidate's whole window): a reading is the nearest echo among the segments in its cones,
     whatever their order, so leaving out those no cone reaches changes nothing.
     """
-    pr = np.empty(mounts.shape[0])
-    p = np.empty(3)
     ring = 0.0
     for i in range(mounts.shape[0]):
         ring = max(ring, math.hypot(mounts[i, 0], mounts[i, 1]))
@@ -225,14 +237,19 @@ def _match_kernel(
     reach = r_max + ring + 1e-6
     reach_window2 = (reach + window) ** 2
     reach2 = reach * reach
+    cos2, r_max2 = cos_inc * cos_inc, r_max * r_max
     around = np.empty_like(seg)  # within reach of the candidate's window
     near = np.empty_like(seg)  # within reach of one reading's body pose
+    p = np.empty(3)
     n_around = 0
     best = np.inf
-    for c in range(cands.shape[0]):
+    last_x, last_y = np.nan, np.nan
+    for j in range(order.shape[0]):
+        c = order[j]
         cx, cy = cands[c, 0], cands[c, 1]
-        if c == 0 or cx != cands[c - 1, 0] or cy != cands[c - 1, 1]:
+        if cx != last_x or cy != last_y:
             n_around = _near_rows(seg, cx, cy, reach_window2, around)
+            last_x, last_y = cx, cy
         cc, sc = math.cos(cands[c, 2]), math.sin(cands[c, 2])
         limit = bound * best if bound > 0.0 else np.inf
         total = 0.0
@@ -241,9 +258,11 @@ def _match_kernel(
             p[1] = cy + sc * rel[k, 0] + cc * rel[k, 1]
             p[2] = cands[c, 2] + rel[k, 2]
             n = _near_rows(around[:n_around], p[0], p[1], reach2, near)
-            _cone_kernel(p, mounts, near[:n], half, cos_inc, r_min, r_max, pr)
+            pc, ps = math.cos(p[2]), math.sin(p[2])
             for i in range(mounts.shape[0]):
-                a, b = pr[i], ranges[k, i]
+                sx, sy, yaw = _sensor_pose(p, mounts[i], pc, ps)
+                a = _cone_one(sx, sy, yaw, near[:n], half, cos2, r_min, r_max2)
+                b = ranges[k, i]
                 if math.isinf(a) and math.isinf(b):
                     continue
                 if math.isinf(a) or math.isinf(b):
@@ -251,14 +270,19 @@ def _match_kernel(
                 else:
                     e = (a - b) / sigma
                     total += min(e * e, cap)
+                if total > limit:
+                    break
             if total > limit:
+                total = np.inf  # a cut sum exceeds bound * best >= best: never taken
                 break
         out[c] = total
-        if total < best:  # a cut sum exceeds bound * best >= best: never taken
-            best = total
+        best = min(best, total)
 
 
 _ORIGIN = np.zeros(3)  # the world frame as a body pose
+# A bounded match scores every this-many-th candidate first (on 63 searches of a tour, 7 was
+# the fastest of 3-23).
+_FIRST_EVERY = 7
 
 
 def _cone_ranges(pose, mounts, seg, half, cos_inc, r_min, r_max) -> np.ndarray:
@@ -354,12 +378,19 @@ class SonarModel:
         (K, 3) in the last one's frame, against this model's noise-free readings; each
         reading adds min(((predicted - read) / sigma_m)^2, cap), or ``cap`` when only one of
         the two has an echo (every segment, no broad phase). With ``bound`` > 0 only the
-        costs within ``bound`` times the lowest are exact; the others are partial sums above
-        that, found sooner (for a search that needs the minimum and its near rivals)."""
+        costs within ``bound`` times the lowest are computed, exactly; the others are ``inf``,
+        found sooner (for a search that needs the minimum and its near rivals). Every
+        ``_FIRST_EVERY``-th candidate is scored first: one near the minimum among them lets
+        the rest stop early."""
         cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
         out = np.empty(len(cands))
+        order = np.arange(len(cands))
+        if bound > 0.0:
+            first = order[::_FIRST_EVERY]
+            order = np.concatenate([first, np.delete(order, first)])
         _match_kernel(
             cands,
+            order,
             np.ascontiguousarray(rel, dtype=float),
             np.ascontiguousarray(ranges, dtype=float),
             np.ascontiguousarray(mounts, dtype=float),
@@ -370,6 +401,8 @@ class SonarModel:
             bound,
             out,
         )
+        if bound > 0.0 and len(out):
+            out[out > bound * out.min()] = np.inf  # those complete before the minimum came
         return out
 
     def add_noise(self, exact: np.ndarray, rng: np.random.Generator) -> np.ndarray:

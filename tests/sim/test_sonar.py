@@ -274,9 +274,9 @@ def test_match_costs_of_a_wide_search_read_every_segment_in_reach(advrob, robot)
 
 
 def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(advrob, robot):
-    # Cut short, a cost within bound x the minimum is the full one; every other stays above
-    # bound x the minimum (the search's decisions cannot change). A window in front of the
-    # left door, 2 cm of noise, candidates 2 cm and 1 deg around the truth.
+    # Cut short, a cost within bound x the minimum is the full one; every other is inf (the
+    # search's decisions cannot change), whatever order the candidates come in. A window in
+    # front of the left door, 2 cm of noise, candidates 2 cm and 1 deg around the truth.
     model = SonarModel(SonarConfig(), advrob.sonar)
     mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
     rng = np.random.default_rng(6)
@@ -288,6 +288,8 @@ def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(adv
     full = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0)
     cut = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0, bound=1.3)
     near = full <= 1.3 * full.min()
-    assert 10 < near.sum() < 100 and np.any(cut < full)  # some were cut short
+    assert 10 < near.sum() < 100
     np.testing.assert_array_equal(cut[near], full[near])
-    assert np.all(cut[~near] > 1.3 * full.min()) and np.all(cut <= full)
+    assert np.all(np.isinf(cut[~near]))
+    flip = model.match_costs(mounts, cands[::-1], rel, ranges, 0.02, 4.0, bound=1.3)
+    np.testing.assert_array_equal(flip, cut[::-1])
