@@ -139,6 +139,8 @@ class CompiledScene:
     blocking: Segments
     f0_pose: np.ndarray = field(repr=False)  # pose of F0 in the world frame
     start_pose: np.ndarray = field(repr=False)  # world frame
+    # The broad phases built so far, by (kind, radius): built once per scene, not per run.
+    _grids: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def name(self) -> str:
@@ -147,6 +149,15 @@ class CompiledScene:
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         return self.scene.bounds
+
+    def segment_grid(self, kind: str, radius: float) -> SegmentGrid:
+        """The broad phase of the ``kind`` ("sonar" or "blocking") segments within
+        ``radius``, built on first use and kept."""
+        key = (kind, float(radius))
+        if key not in self._grids:
+            seg = {"sonar": self.sonar, "blocking": self.blocking}[kind]
+            self._grids[key] = SegmentGrid.build(seg, self.bounds, radius)
+        return self._grids[key]
 
     def f0_to_world(self, pose_f0: np.ndarray) -> np.ndarray:
         """Pose(s) given in F0 expressed in the world frame."""

@@ -25,7 +25,7 @@ from pydantic import Field
 
 from sim import geometry as geo
 from sim.backend import SensorFrame
-from sim.compiled import CompiledScene, SegmentGrid
+from sim.compiled import CompiledScene
 from sim.faults import FaultConfig, corrupt_ranges, encoder_offsets, kidnapped_pose, slip_factors
 from sim.robot import RobotSpec
 from sim.sonar import SonarConfig, SonarModel
@@ -77,12 +77,8 @@ class Simulator:
         self.rng = rng
         self.start_pose = scene.start_pose.copy() if start_pose is None else np.asarray(start_pose)
         reach = cfg.sonar.range_max_m + robot.sensing_radius_m
-        self.sonar = SonarModel(
-            cfg.sonar, scene.sonar, SegmentGrid.build(scene.sonar, scene.bounds, reach)
-        )
-        self._blocking_grid = SegmentGrid.build(
-            scene.blocking, scene.bounds, robot.footprint_radius_m + 0.05
-        )
+        self.sonar = SonarModel(cfg.sonar, scene.sonar, scene.segment_grid("sonar", reach))
+        self._blocking_grid = scene.segment_grid("blocking", robot.footprint_radius_m + 0.05)
         self._mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
         self._blocking_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._footprint_r2 = robot.footprint_radius_m**2
