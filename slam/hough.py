@@ -79,10 +79,14 @@ def _vote_kernel(sensor_xy, sensor_yaw, ranges, offsets, phi_step, rho_step, n_p
 
 
 @numba.njit(cache=True, nogil=True)
-def _take_support(acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, cos_cone, support):
+def _take_support(
+    acc, n_rho, row_best, dirty, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk,
+    cos_cone, support,
+):  # fmt: skip
     """The active returns that support the line (n, rho_pk), in index order, and the side each
     sees it from (+1: along n, -1: the flipped normal); their votes are taken out of the
-    accumulator (flat view) and they are made inactive, so the next peak is another wall.
+    accumulator (flat view of ``n_rho`` columns; a row whose first maximum ``row_best`` loses
+    one is marked ``dirty``) and they are made inactive, so the next peak is another wall.
 
     A return supports the line if the line's normal, pointing from the sonar to the wall, lies
     in its cone and its tangent line is the peak's. That normal is n, or -n when the base
@@ -106,22 +110,35 @@ def _take_support(acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, co
         m += 1
         active[k] = False
         for j in range(flat.shape[1]):
-            if flat[k, j] >= 0:
-                acc[flat[k, j]] -= 1
+            c = flat[k, j]
+            if c >= 0:
+                acc[c] -= 1
+                row = c // n_rho
+                if c - row * n_rho == row_best[row]:
+                    dirty[row] = True
     return idx[:m], side[:m]
 
 
 @numba.njit(cache=True, nogil=True)
-def _peak(acc):
+def _peak(acc, row_best, dirty):
     """The strongest cell (the first in row-major order) and the votes in its 3 x 3
-    neighbourhood (wrapping in phi): a wall's votes fall into one cell or its neighbours."""
+    neighbourhood (wrapping in phi): a wall's votes fall into one cell or its neighbours.
+    ``row_best`` holds each row's first maximum, searched again for the ``dirty`` rows only
+    (taking votes out of a row elsewhere leaves its first maximum where it was)."""
     n_phi, n_rho = acc.shape
-    flat = acc.reshape(-1)
-    best = 0
-    for c in range(1, flat.shape[0]):
-        if flat[c] > flat[best]:
-            best = c
-    i, j = best // n_rho, best % n_rho
+    for r in range(n_phi):
+        if dirty[r]:
+            b = 0
+            for c in range(1, n_rho):
+                if acc[r, c] > acc[r, b]:
+                    b = c
+            row_best[r] = b
+            dirty[r] = False
+    i = 0
+    for r in range(1, n_phi):
+        if acc[r, row_best[r]] > acc[i, row_best[i]]:
+            i = r
+    j = row_best[i]
     total = 0
     for di in (-1, 0, 1):
         row = (i + di) % n_phi
@@ -148,22 +165,27 @@ def _extract(acc, flat, sensor_xy, beam, ranges, drift_var, step, rho_step, cos_
     counts = np.empty(max_lines, dtype=np.int64)
     k_out, m_out = 0, 0
     flat_acc = acc.reshape(-1)
+    n_phi, n_rho = acc.shape
+    row_best = np.zeros(n_phi, dtype=np.int64)
+    dirty = np.ones(n_phi, dtype=np.bool_)
     for _ in range(4 * max_lines):
         if k_out >= max_lines or n_active < min_points:
             break
-        pi, pj, strength = _peak(acc)
+        pi, pj, strength = _peak(acc, row_best, dirty)
         if strength < min_points:
             break
         phi_pk = -math.pi + (pi + 0.5) * step
         rho_pk = (pj + 0.5) * rho_step
         nx, ny = math.cos(phi_pk), math.sin(phi_pk)
         idx, side = _take_support(
-            flat_acc, flat, sensor_xy, beam, ranges, active, nx, ny, rho_pk, cos_cone, support
-        )
+            flat_acc, n_rho, row_best, dirty, flat, sensor_xy, beam, ranges, active, nx, ny,
+            rho_pk, cos_cone, support,
+        )  # fmt: skip
         n_active -= idx.shape[0]
         if idx.shape[0] == 0:
             # Only smoothing made this a peak: clear its neighbourhood and look again.
             acc[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2] = 0
+            dirty[max(pi - 1, 0) : pi + 2] = True
             continue
         pts = np.empty((idx.shape[0], 2))
         along = np.empty(idx.shape[0])

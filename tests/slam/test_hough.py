@@ -127,7 +127,8 @@ def test_the_compiled_vote_is_the_numpy_vote_exactly(advrob, robot):
 
 def test_a_peaks_support_is_the_numpy_selection_exactly(advrob, robot):
     # The compiled selection against the array formulation it replaced: the supporting
-    # returns (both sides of the origin), their votes retired, the rest left active.
+    # returns (both sides of the origin), their votes retired, the rest left active; every
+    # row not marked dirty still has its first maximum where the peak search last saw it.
     bp, _ = _drive_along_partition(advrob, robot, 0)
     cfg = HoughConfig()
     half, step = math.radians(cfg.cone_half_angle_deg), math.radians(cfg.phi_step_deg)
@@ -152,11 +153,14 @@ def test_a_peaks_support_is_the_numpy_selection_exactly(advrob, robot):
         np.subtract.at(want_acc, flat[want][flat[want] >= 0], 1)
         want_active = active.copy()
         want_active[want] = False
+        row_best, dirty = np.argmax(acc, axis=1), np.zeros(len(acc), dtype=bool)
         idx, side = _take_support(
-            acc.reshape(-1), flat, bp.sensor_xy, beam, bp.ranges, active,
-            n[0], n[1], rho, cos_cone, cfg.support_m,
+            acc.reshape(-1), acc.shape[1], row_best, dirty, flat, bp.sensor_xy, beam,
+            bp.ranges, active, n[0], n[1], rho, cos_cone, cfg.support_m,
         )  # fmt: skip
         assert np.array_equal(idx, want) and np.array_equal(side, np.where(fwd[want], 1.0, -1.0))
         assert np.array_equal(acc.reshape(-1), want_acc) and np.array_equal(active, want_active)
+        assert np.array_equal(row_best[~dirty], np.argmax(acc, axis=1)[~dirty])
+        assert 0 < dirty.sum() < len(acc)
         flipped += int(bwd[want].sum())
     assert flipped > 0
