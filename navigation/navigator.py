@@ -127,6 +127,16 @@ class NavigationConfig(StrictModel):
         description="... tried while the estimate's position std (its larger axis) exceeds "
         "this; none without a covariance (the pipeline gives the EKF's, whatever drives)",
     )
+    scene_fix_sigma_m: float = Field(
+        0.0,
+        ge=0,
+        description="scene fixes: place fixes also away from goals and doors, wherever the "
+        "scene has faces within door_model_radius_m of the estimate, while its position std "
+        "exceeds this (0: off, the default: on the tour 0.02-0.05 took the EKF from 0.10 to "
+        "0.07-0.08 m median, but cost goals and contacts under kidnapping and lost echoes)",
+    )
+    scene_fix_std_m: float = Field(0.08, gt=0, description="... their position std")
+    scene_fix_std_deg: float = Field(4.0, gt=0, description="... and heading std")
     lost_fix_search_m: float = Field(
         0.75,
         ge=0,
@@ -401,6 +411,7 @@ class Navigator:
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
         self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
+        self._scene_models: dict[bytes, DoorModel] = {}  # the scene fixes', by faces in reach
         self.scene_check = (
             SceneCheck(
                 self._scene_faces,
@@ -719,7 +730,9 @@ class Navigator:
         """An approach fix on the way (``place_fix_m``, ``_place``): the last 30 readings
         against the place's model, while the estimate's position std exceeds
         ``place_fix_sigma_m``, searched within 3 sigma of the estimate (at most the door
-        pass's search); then again a window later. Returns (pose, covariance) or None."""
+        pass's search); then again a window later. Elsewhere, with ``scene_fix_sigma_m``, a
+        scene fix: the same against the scene's faces around the estimate while its std
+        exceeds that. Returns (pose, covariance) or None."""
         cfg = self.cfg
         if self._pose_cov is None or cfg.place_fix_m <= 0 or not cfg.door_approach_fix:
             return None
@@ -730,9 +743,16 @@ class Navigator:
         if self._lost_fixes():
             return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
-        if sd <= cfg.place_fix_sigma_m:
-            return None
-        place = self._place(pose)
+        place = self._place(pose) if sd > cfg.place_fix_sigma_m else None
+        if place is None and 0 < cfg.scene_fix_sigma_m < sd and self._scene_faces is not None:
+            model = DoorModel.around(
+                self._scene_faces, pose[:2], cfg.door_model_radius_m, self.sonar,
+                self._mounts, self._scene_models,
+            )  # fmt: skip
+            place = None if model is None else (model, np.zeros(3))
+            sigma = (cfg.scene_fix_std_m, cfg.scene_fix_std_m, math.radians(cfg.scene_fix_std_deg))
+        else:
+            sigma = PLACE_FIX_SIGMA
         if place is None:
             return None
         model, frame = place
@@ -745,7 +765,7 @@ class Navigator:
         # A pose found next to the edge of the search is refused (far from the place, its
         # readings also fit a pose turned by the search's half-width, where the true one lies
         # beyond it).
-        fix = pose_fix(model, frame, frames, ranges_k, pose, half, 1.5, PLACE_FIX_SIGMA)
+        fix = pose_fix(model, frame, frames, ranges_k, pose, half, 1.5, sigma)
         self._place_wait = self._place_hist.maxlen
         return fix
 

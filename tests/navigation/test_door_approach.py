@@ -260,22 +260,22 @@ def test_the_fixes_serve_the_estimate_whatever_drives(advrob, robot):
 OFF = np.array([-0.3, 0.27, math.radians(15.0)])  # a lost estimate's error: 40 cm, 15 deg
 
 
-def _creep(advrob, robot, offset, lost, steps):
+def _creep(advrob, robot, offset, lost, steps, sd=(0.03, 1.0), cfg=None):
     """The robot creeping along beside the plant and the partition near ghost_default while
-    its estimate, confident (3 cm, 1 deg), is ``offset`` off, on the way to a goal far away
-    (nothing to fix against on its way): (command, true pose) each period."""
+    its estimate, confident (``sd``: 3 cm, 1 deg), is ``offset`` off, on the way to a goal far
+    away (no goal or door to fix against on its way): (command, true pose) each period."""
     far = geo.compose(advrob.f0_pose, np.array([0.5, 0.5, 0.0]))
     tasks = [Task("goal", "far", pose=far, faces=np.zeros((0, 3, 2)))]
     faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
     nav = Navigator(
-        tasks, robot, PostureConfig(), NavigationConfig(), advrob.bounds, 0.05, sonar=SONAR,
-        scene_faces=faces,
+        tasks, robot, PostureConfig(), cfg or NavigationConfig(), advrob.bounds, 0.05,
+        sonar=SONAR, scene_faces=faces,
     )  # fmt: skip
     sonar = SonarModel(SONAR, advrob.sonar)
     mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
     goal = geo.compose(advrob.f0_pose, advrob.scene.goal("ghost_default").as_array())
     true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
-    cov = np.diag([0.03**2, 0.03**2, math.radians(1.0) ** 2])
+    cov = np.diag([sd[0] ** 2, sd[0] ** 2, math.radians(sd[1]) ** 2])
     rng = np.random.default_rng(3)
     for k in range(steps):
         true = _drive(true, 0.1, 0.0)
@@ -300,6 +300,30 @@ def test_a_lost_estimate_is_located_against_the_scene_wherever_it_has_faces(advr
     assert np.hypot(*(z[:2] - true[:2])) < 0.03
     assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
     assert _lost_run(advrob, robot, lost=False)[0] is None  # confident, not lost: no fix
+
+
+def test_an_uncertain_estimate_is_located_against_the_scene_wherever_it_has_faces(advrob, robot):
+    """Away from any goal or door, an estimate 8 cm and 2 deg off whose position std (6 cm)
+    exceeds ``scene_fix_sigma_m`` is located against the scene's faces around it (the plant
+    and the partition) within 3 sigma, to be confirmed: the fix lies within 3 cm and 1.5 deg
+    of the truth, with the scene fixes' std. None when the std is below the threshold, or
+    with the scene fixes off."""
+    cfg = NavigationConfig(scene_fix_sigma_m=0.04)
+    off = np.array([0.06, -0.05, math.radians(2.0)])  # 8 cm, 2 deg
+
+    def first_fix(sd, cfg):
+        runs = _creep(advrob, robot, off, False, 120, sd, cfg)
+        return next(((c, t) for c, t in runs if c.position_fix is not None), (None, None))
+
+    cmd, true = first_fix((0.06, 2.0), cfg)
+    assert cmd is not None and cmd.position_fix_confirm
+    z, R = cmd.position_fix
+    assert np.hypot(*(z[:2] - true[:2])) < 0.03
+    assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
+    want = [cfg.scene_fix_std_m, cfg.scene_fix_std_m, math.radians(cfg.scene_fix_std_deg)]
+    assert np.sqrt(np.diag(R)) == pytest.approx(want)
+    assert first_fix((0.03, 2.0), cfg)[0] is None  # confident enough
+    assert first_fix((0.06, 2.0), NavigationConfig(scene_fix_sigma_m=0.0))[0] is None
 
 
 def test_the_scene_check_says_when_echoes_are_not_where_the_estimate_puts_them(advrob, robot):
