@@ -280,8 +280,8 @@ def _match_kernel(
 
 
 _ORIGIN = np.zeros(3)  # the world frame as a body pose
-# A bounded match scores every this-many-th candidate first (on 63 searches of a tour, 7 was
-# the fastest of 3-23).
+# A bounded match scores every this-many-th candidate first (on the 63 match calls of a tour,
+# 7 was the fastest of 3-23).
 _FIRST_EVERY = 7
 
 
@@ -382,6 +382,8 @@ class SonarModel:
         found sooner (for a search that needs the minimum and its near rivals). Every
         ``_FIRST_EVERY``-th candidate is scored first: one near the minimum among them lets
         the rest stop early."""
+        if 0.0 < bound < 1.0:
+            raise ValueError(f"bound {bound}: below 1 it could cut the minimum itself short")
         cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
         out = np.empty(len(cands))
         order = np.arange(len(cands))

@@ -293,3 +293,5 @@ def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(adv
     assert np.all(np.isinf(cut[~near]))
     flip = model.match_costs(mounts, cands[::-1], rel, ranges, 0.02, 4.0, bound=1.3)
     np.testing.assert_array_equal(flip, cut[::-1])
+    with pytest.raises(ValueError, match="below 1"):
+        model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0, bound=0.9)
