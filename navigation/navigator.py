@@ -132,8 +132,9 @@ class NavigationConfig(StrictModel):
         ge=0,
         description="scene fixes: place fixes also away from goals and doors, wherever the "
         "scene has faces within door_model_radius_m of the estimate, while its position std "
-        "exceeds this (0: off, the default: on the tour 0.02-0.05 took the EKF from 0.10 to "
-        "0.07-0.08 m median, but cost goals and contacts under kidnapping and lost echoes)",
+        "exceeds this (0: off, the default: on tour seeds 0-19 0.02-0.05 took the EKF from "
+        "0.10 to 0.07-0.08 m median, but cost goals and contacts under kidnapping and lost "
+        "echoes)",
     )
     scene_fix_std_m: float = Field(0.08, gt=0, description="... their position std")
     scene_fix_std_deg: float = Field(4.0, gt=0, description="... and heading std")
