@@ -36,6 +36,7 @@ from sim.cli import OneLineParser, StopOnSignal, fail
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config
 from slam.files import atomic_write_text
+from slam.localizer import POSE_SOURCES
 from slam.report import (
     ESTIMATES,
     LABELS,
@@ -69,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="SECONDS", help="longest simulated time")
     p.add_argument(
         "--pose-source",
-        choices=("ekf", "truth", "odometry"),
+        choices=POSE_SOURCES,
         help="what the sweep's robots drive with (default: the config's, the EKF)",
     )
     p.add_argument("--workers", type=int, default=2, help="local processes for the sweep")

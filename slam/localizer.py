@@ -49,11 +49,13 @@ from slam.scan import BufferPoints, ScanBuffer, ScanConfig
 from slam.segment import SegmentConfig
 from slam.wallpair import PairAverage, pairs_seeing, parallel_pairs
 
+POSE_SOURCES = ("ekf", "truth", "odometry")  # what the navigator may drive with
+
 
 class LocalizerConfig(StrictModel):
     pose_source: str = Field(
         "ekf",
-        pattern="^(ekf|truth|odometry)$",
+        pattern=f"^({'|'.join(POSE_SOURCES)})$",
         description="what the navigator drives with: the EKF (default), the true pose (an "
         "oracle, to measure the estimator alone) or dead reckoning",
     )

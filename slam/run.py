@@ -24,6 +24,7 @@ from sim.cli import OneLineParser, StopOnSignal, fail
 from sim.coppelia import CoppeliaError
 from sim.scene import SceneError
 from slam.config import ConfigError, load_config, parse_config
+from slam.localizer import POSE_SOURCES
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--pose-source",
-        choices=("ekf", "truth", "odometry"),
+        choices=POSE_SOURCES,
         help="what the robot drives with: its EKF estimate (default), the true pose (an "
         "oracle) or dead reckoning",
     )
