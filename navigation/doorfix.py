@@ -300,9 +300,11 @@ class SceneCheck:
         window: int = 30,
         min_echoes: int = 60,
         radius_m: float = 2.0,
+        models: dict[bytes, DoorModel] | None = None,
     ):
         """``faces`` (K, 3, 2): ends and outward normal in the estimate's frame;
-        ``min_explained`` 0 (or above 1): never found."""
+        ``min_explained`` 0 (or above 1): never found; ``models``: the cache of place models
+        of these faces (``DoorModel.around``) to share, default its own."""
         self.faces = np.asarray(faces, dtype=float).reshape(-1, 3, 2)
         self.sonar, self.mounts = sonar, mounts
         self.max_explained, self.min_explained = max_explained, min_explained
@@ -312,7 +314,7 @@ class SceneCheck:
         self._since = 0  # readings since the last check
         self._row = 0  # checks in a row that say the other state
         self._lost = False
-        self._models: dict[bytes, DoorModel] = {}  # by the faces in reach
+        self._models = {} if models is None else models  # by the faces in reach
 
     def explained(self, pose: np.ndarray) -> tuple[int, int]:
         """(echoes explained, echoes read) of the window, its last reading at ``pose``."""

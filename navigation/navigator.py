@@ -412,7 +412,9 @@ class Navigator:
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
         self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
-        self._scene_models: dict[bytes, DoorModel] = {}  # the scene fixes', by faces in reach
+        # The place models of the scene's faces, by the faces in reach (the scene check's and
+        # the scene fixes').
+        self._scene_models: dict[bytes, DoorModel] = {}
         self.scene_check = (
             SceneCheck(
                 self._scene_faces,
@@ -422,6 +424,7 @@ class Navigator:
                 cfg.scene_check_found,
                 cfg.scene_check_times,
                 radius_m=cfg.door_model_radius_m,
+                models=self._scene_models,
             )
             if self._scene_faces is not None and sonar is not None and cfg.scene_check_explained > 0
             else None
