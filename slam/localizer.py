@@ -59,17 +59,19 @@ class LocalizerConfig(StrictModel):
         description="what the navigator drives with: the EKF (default), the true pose (an "
         "oracle, to measure the estimator alone) or dead reckoning",
     )
-    # The default drive's slip alone is 2.5e-5 m^2/m per wheel; its systematic wheel-radius and
-    # track errors add to it. Of 2.5e-5, 4e-5 and 1e-4 (tour, 20 seeds), 4e-5 gave the lowest
-    # median ATE and F0 error; 5e-5 then kept them (seeds 0-39) and brought the mean NEES of
-    # the runs from 4.76 to 4.15 (6e-5: a worse ATE; with the calibration below too).
+    # k_r = k_l = 2.5e-5 m^2/m per wheel: the default drive's slip, 0.5 cm/sqrt(m), squared.
+    # With the calibration below, that is all dead reckoning's error: 3 s drives on the default
+    # drive give a mean NEES of 2.8 (tests/slam/test_odometry.py), 5e-5 1.4. 5e-5 had been
+    # chosen before the calibration, to cover the systematic errors too; with it the tour's
+    # mean NEES was 1.93 on seeds 0-19, below the band, 3.12 with 2.5e-5 (3.5e-5: 2.66, but
+    # a worse ATE and final heading on the 100-seed sweep; README, "Localisation").
     # The radius and track factors are the built-in simulator's default drive calibrated by
     # ``python -m slam.calibrate`` (seed 0, 30 runs of each kind; the drive's true factors are
     # 1.001, 0.999 and 1.005). A run on CoppeliaSim takes the nominal 1.0 unless its
     # configuration gives its own (``slam.config.load_config``).
     odometry: OdometryConfig = OdometryConfig(
-        k_r_m=5e-5,
-        k_l_m=5e-5,
+        k_r_m=2.5e-5,
+        k_l_m=2.5e-5,
         radius_scale_left=1.000501,
         radius_scale_right=0.998391,
         track_scale=1.004826,

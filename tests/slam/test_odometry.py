@@ -112,3 +112,54 @@ def test_an_encoder_glitch_is_refused_and_the_previous_increment_used(empty_room
     taken = run(glitch, None)
     assert taken.glitches == []
     assert abs(taken.pose[2] - clean.pose[2]) > math.radians(10.0)
+
+
+def _drives(scene, robot, sim_cfg, windows=150, steps=60) -> list[tuple[np.ndarray, list]]:
+    """``windows`` drives of ``steps`` readings on ``sim_cfg``'s drive, each from a fresh start
+    at random constant wheel speeds: (true start, encoder readings, true end) of each."""
+    out = []
+    for i in range(windows):
+        rng = np.random.default_rng(i)
+        start = np.array([5.0, 5.0, rng.uniform(-math.pi, math.pi)])
+        sim = Simulator(scene, robot, sim_cfg, rng, start_pose=start)
+        frames = [sim.reset()]
+        u = rng.uniform(-0.5, 1.0, 2) * robot.max_wheel_speed_rad_s
+        frames += [sim.step(u) for _ in range(steps)]
+        out.append((frames[0].true_pose, [f.wheel_angles for f in frames], frames[-1].true_pose))
+    return out
+
+
+def _mean_nees(robot, odo_cfg: OdometryConfig, drives) -> float:
+    """Mean NEES of dead reckoning's end pose over the drives, against the truth."""
+    nees = []
+    for start, readings, end in drives:
+        odo = Odometry(robot, odo_cfg, start)
+        for angles in readings:
+            odo.update(angles)
+        e = end - odo.pose
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        nees.append(e @ np.linalg.solve(odo.cov, e))
+    return float(np.mean(nees))
+
+
+def test_the_noise_model_fits_the_default_drive(empty_room, robot):
+    """On the default run's drive (slip 0.5 cm/sqrt(m) per wheel, the calibrated systematic
+    errors), 3 s of dead reckoning: with k = 0.005^2 the covariance is consistent (mean NEES
+    of 150 drives inside the two-sided 95 % band of chi-square(3)), with half that it is
+    overconfident, and the localiser's default is not."""
+    from scipy.stats import chi2
+
+    from slam.config import RunConfig
+
+    cfg = RunConfig()
+    odo = cfg.localisation.odometry
+    drives = _drives(empty_room, robot, cfg.sim)
+    lo, hi = chi2.ppf([0.025, 0.975], 3 * len(drives)) / len(drives)
+    slip = cfg.sim.drive.slip_sigma_m_per_sqrt_m**2
+
+    def with_k(k: float) -> OdometryConfig:
+        return odo.model_copy(update={"k_r_m": k, "k_l_m": k})
+
+    assert lo < _mean_nees(robot, with_k(slip), drives) < hi
+    assert _mean_nees(robot, with_k(slip / 2), drives) > hi
+    assert _mean_nees(robot, odo, drives) < hi
