@@ -43,6 +43,12 @@ class DWAConfig(StrictModel):
     margin_m: float = Field(0.05, ge=0, description="clearance added around the footprint")
     inflate_m: float = Field(0.22, ge=0, description="echo growth for the navigation function")
     navfn_cell_m: float = Field(0.1, gt=0)
+    navfn_free_robot: bool = Field(
+        True,
+        description="treat the robot's own cells as free in the navigation function (false: "
+        "inside an echo smear the field then leads out instead of making them a pit; "
+        "README, 'Reliability')",
+    )
     replan_s: float = Field(1.0, gt=0, description="navigation function refresh period")
     handover_m: float = Field(0.8, gt=0, description="posture controller takes over within")
     coastal_weight: float = Field(
@@ -124,7 +130,8 @@ class DynamicWindow:
         if moved or t - self._plan_t >= self.cfg.replan_s:
             pts = memory_points() if callable(memory_points) else memory_points
             blocked = blocked_cells(pts, self.navfn, self.cfg.inflate_m)
-            self.navfn.plan(blocked, goal_xy, pose[:2], self._cell_cost)
+            robot = pose[:2] if self.cfg.navfn_free_robot else None
+            self.navfn.plan(blocked, goal_xy, robot, self._cell_cost)
             self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
 
     def set_known_walls(self, walls: np.ndarray) -> None:

@@ -49,17 +49,20 @@ class NavigationFunction:
         self,
         blocked: np.ndarray,
         goal_xy: np.ndarray,
-        robot_xy: np.ndarray,
+        robot_xy: np.ndarray | None = None,
         cell_cost: np.ndarray | None = None,
     ) -> None:
         """Recompute the field towards ``goal_xy`` with ``blocked`` cells (shape ``self.shape``)
         and a cost per metre of each cell (>= 1, default 1: plain path length).
 
-        The robot's and the goal's own cells are treated as free so that the field is finite
-        around them even when an echo smear reaches them.
+        The goal's own cells are treated as free, so that a goal an echo smear reaches stays
+        the bottom of the field, and so are the robot's at ``robot_xy`` if given. Freed inside
+        a smear, they are a pit (every way out crosses a blocked cell) and a local planner
+        sees no arc that keeps its distance gain; left blocked (None), the robot sees the
+        smear's gradient of the way out.
         """
         blocked = blocked.copy()
-        for xy in (goal_xy, robot_xy):
+        for xy in (goal_xy,) if robot_xy is None else (goal_xy, robot_xy):
             r, c = self.cell_of(xy)
             blocked[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2] = False
         r, c = self.cell_of(goal_xy)

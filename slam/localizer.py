@@ -59,19 +59,21 @@ class LocalizerConfig(StrictModel):
         description="what the navigator drives with: the EKF (default), the true pose (an "
         "oracle, to measure the estimator alone) or dead reckoning",
     )
-    # k_r = k_l = 2.5e-5 m^2/m per wheel: the default drive's slip, 0.5 cm/sqrt(m), squared.
-    # With the calibration below, that is all dead reckoning's error: 3 s drives on the default
-    # drive give a mean NEES of 2.8 (tests/slam/test_odometry.py), 5e-5 1.4. 5e-5 had been
-    # chosen before the calibration, to cover the systematic errors too; with it the tour's
-    # mean NEES was 1.93 on seeds 0-19, below the band, 3.12 with 2.5e-5 (3.5e-5: 2.66, but
-    # a worse ATE and final heading on the 100-seed sweep; README, "Localisation").
+    # The default drive's slip is 0.5 cm/sqrt(m) per wheel, 2.5e-5 m^2/m: with the calibration
+    # below, that is all dead reckoning's error (3 s drives: mean NEES 2.8 with 2.5e-5, 1.4
+    # with 5e-5; tests/slam/test_odometry.py). The filter takes twice that: of 2.5e-5, 4e-5 and
+    # 1e-4 (tour, 20 seeds, before the calibration), 4e-5 gave the lowest median ATE and F0
+    # error, and 5e-5 then kept them and brought the runs' mean NEES from 4.76 to 4.15. Now
+    # 2.5e-5 puts the EKF-driven tour's NEES inside the band on seeds 0-19 (3.12 against
+    # 1.93) but costs the kidnapped runs goals (165 against 179 of 180), so the margin stays;
+    # configs/consistent.yaml has 2.5e-5 (README, "Localisation").
     # The radius and track factors are the built-in simulator's default drive calibrated by
     # ``python -m slam.calibrate`` (seed 0, 30 runs of each kind; the drive's true factors are
     # 1.001, 0.999 and 1.005). A run on CoppeliaSim takes the nominal 1.0 unless its
     # configuration gives its own (``slam.config.load_config``).
     odometry: OdometryConfig = OdometryConfig(
-        k_r_m=2.5e-5,
-        k_l_m=2.5e-5,
+        k_r_m=5e-5,
+        k_l_m=5e-5,
         radius_scale_left=1.000501,
         radius_scale_right=0.998391,
         track_scale=1.004826,
@@ -112,6 +114,15 @@ class LocalizerConfig(StrictModel):
         0.8,
         ge=0,
         description="... and this length (short lines are furniture, easily mistaken for walls)",
+    )
+    update_min_new_points: int = Field(
+        0,
+        ge=0,
+        description="... and this many returns taken since the last extraction (0, the "
+        "default: none): a line of old returns only was fused before, and fused again it "
+        "counts their error twice (with the drive's own odometry noise, tour seed 34, beside "
+        "a grown wall, fused one line of the same 104 returns three times and ended 5.7 deg "
+        "off with a sigma of 0.5 deg); 1 in configs/consistent.yaml",
     )
     update_reach_margin_m: float | None = Field(
         0.6,
@@ -312,7 +323,8 @@ class Localizer:
         self.ekf: LineEKF | None = None
         self.f0_from_odom: np.ndarray | None = None  # pose of the odometry frame in F0
         self._k = 0
-        self._new_since_extract = 0
+        self._new_since_extract = 0  # returns
+        self._readings_since_extract = 0
         self._update_pose: np.ndarray | None = None  # odometry pose when the EKF last took lines
         self._misses = 0  # extractions in a row whose lines fit nothing (divergence test)
         self.divergences = 0
@@ -400,6 +412,7 @@ class Localizer:
     def _buffer_and_extract(self, ranges: np.ndarray, out: LocalizerOutput) -> None:
         self.buffer.add(self.odometry.pose, self.odometry.cov, ranges)
         self._new_since_extract += int(np.isfinite(ranges).sum())
+        self._readings_since_extract += 1
         if self._k % self.cfg.extract_every_steps == 0:
             self._extract(out)
 
@@ -409,6 +422,8 @@ class Localizer:
         out.scan_base = bp.pts
         reuse = max(1.0, len(bp.ranges) / max(self._new_since_extract, 1))
         self._new_since_extract = 0
+        new = bp.age < self._readings_since_extract
+        self._readings_since_extract = 0
         lines = [
             self._inflate(s.line, reuse**self.cfg.reuse_exponent, _common_drift(bp, s.indices))
             for s in segs
@@ -426,6 +441,7 @@ class Localizer:
             if ln.n_points >= self.cfg.update_min_points
             and ln.length >= self.cfg.update_min_length_m
             and ln.r <= reach
+            and new[segs[i].indices].sum() >= self.cfg.update_min_new_points
         ]
         lines = [lines[i] for i in keep]
         if not self._moved_since_update():

@@ -121,3 +121,24 @@ def test_the_compiled_dijkstra_is_scipys_bit_for_bit():
         want = _scipy_field(nf, freed, nf.cell_of(goal), cost)
         assert np.array_equal(nf.cost, want)
         assert np.isfinite(nf.cost).all()
+
+
+def test_inside_an_echo_smear_the_field_leads_the_way_out_unless_the_robot_is_freed():
+    """A robot 15 cm from an echoed wall stands in the wall's inflated cells; its goal is
+    behind the wall, round its left end (the right one reaches the grid's edge). Not freed,
+    the field along the smear falls towards that end; with the robot's own cells freed they
+    are a pit that every way out climbs from (``DWAConfig.navfn_free_robot``)."""
+    nf = NavigationFunction((0.0, 4.0, 0.0, 4.0), 0.1)
+    centres = nf.origin + (np.stack(np.meshgrid(*map(np.arange, nf.shape[::-1])), -1) + 0.5) * 0.1
+    x, y = centres[..., 0], centres[..., 1]
+    blocked = np.hypot(x - np.clip(x, 1.0, 4.0), y - 2.0) < 0.22  # the wall y = 2, x >= 1
+    robot = np.array([2.0, 1.85])
+    assert blocked[nf.cell_of(robot)]
+    around = robot + np.array([[-0.4, 0.0], [0.0, 0.0], [0.4, 0.0]])
+    nf.plan(blocked, np.array([2.0, 3.0]))
+    left, here, right = nf.value(around)
+    assert left < here < right
+    assert here - left == pytest.approx(0.4, abs=0.1)  # the way round is 0.4 m shorter
+    nf.plan(blocked, np.array([2.0, 3.0]), robot)
+    left, here, right = nf.value(around)
+    assert here < left - 1e3 and here < right - 1e3

@@ -186,7 +186,10 @@ def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
     for margin in (None, 0.6):
         sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
         frame = sim.reset()
-        cfg = LocalizerConfig(update_reach_margin_m=margin, line_map="scene")
+        # The line of old returns only is refused on its own too: off, to see the gate alone.
+        cfg = LocalizerConfig(
+            update_reach_margin_m=margin, line_map="scene", update_min_new_points=0
+        )
         loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
         fused[margin] = []
         for cmd in [north] * 172 + [turn] * 27 + [north] * 172:
@@ -380,3 +383,43 @@ def test_the_axis_heading_limit_holds_only_while_tracking(robot, small_room):
         frame = sim.step(np.array([3.0, 3.0]))
     assert {False, True} <= {lost for lost, _ in limits}
     assert all(m == (math.inf if lost else None) for lost, m in limits)
+
+
+def test_a_line_of_old_returns_only_is_not_fused_again(robot, small_room):
+    """Up the small room's west wall towards the north one, then standing with the sonars
+    that see the west wall silent: the buffer keeps that wall's returns, so every extraction
+    gives its line back from the same returns while the north wall brings new ones. Its
+    information is in the filter already; with ``update_min_new_points`` 1 it is not fused
+    again, with 0 it is, every extraction, and the variance across it shrinks on nothing new
+    (tour seed 34: one grown wall's line of the same 104 returns fused three times, the
+    heading 5.7 deg off with a sigma of 0.5 deg)."""
+    from sim.simulator import Simulator
+    from slam.config import RunConfig
+
+    w2f = geo.inverse(small_room.f0_pose)
+    start = np.array([0.45, 0.5, math.pi / 2])
+    left = np.sin(robot.sonar_yaw) > math.sin(math.radians(45))  # towards the west wall
+    result = {}
+    for need in (1, 0):
+        sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
+        frame = sim.reset()
+        loc = Localizer(robot, LocalizerConfig(update_min_new_points=need), geo.compose(w2f, start))
+        west, echoes = [], 0
+        for k in range(290):
+            ranges = frame.sonar_ranges.copy()
+            if k >= 190:
+                ranges[left] = np.inf
+            out = loc.step(frame.wheel_angles, ranges)
+            if k == 190:
+                before = loc.ekf.cov[1, 1]  # F0's y is the world's -x: across the west wall
+            if k > 190:
+                west += [ln.r for ln, _ in out.fused or [] if abs(ln.r - 0.45) < 0.1]
+                echoes += int(np.isfinite(ranges).sum())
+            frame = sim.step(np.array([3.0, 3.0]) if k < 190 else np.zeros(2))
+        assert sim.collisions == 0
+        assert echoes > 200  # the north wall's, new at every reading
+        result[need] = (len(west), before, loc.ekf.cov[1, 1])
+    west, before, after = result[1]
+    assert west == 0 and after >= before
+    west, before, after = result[0]
+    assert west >= 5 and after < 0.9 * before
