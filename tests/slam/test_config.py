@@ -36,7 +36,12 @@ def test_unknown_nested_keys_are_named(tmp_path):
 @pytest.mark.parametrize("path", sorted(CONFIGS.rglob("*.yaml")), ids=lambda p: p.stem)
 def test_the_shipped_configs_load(path):
     cfg = load_config(path)
-    assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
+    if path.stem == "consistent":
+        odo = cfg.localisation.odometry
+        assert odo.k_r_m == odo.k_l_m == 2.5e-5 and cfg.localisation.update_min_new_points == 1
+        assert not cfg.navigation.dwa.navfn_free_robot
+    else:  # the faulty-sonar settings, alone or with a fault
+        assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 
 
 def test_a_dumped_config_loads_back_the_same(tmp_path):
