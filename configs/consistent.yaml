@@ -12,5 +12,6 @@ localisation:
 navigation:
   dwa:
     # Inside an echo smear the navigation function leads out instead of making the robot's
-    # cells a pit: without it, this filter's sweep had 9 collisions, after the right door.
+    # cells a pit: without it, this filter's sweep had 9 collisions (the runs looked at: a
+    # stuck escape just after the right door).
     navfn_free_robot: false

@@ -186,7 +186,8 @@ def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
     for margin in (None, 0.6):
         sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
         frame = sim.reset()
-        # The line of old returns only is refused on its own too: off, to see the gate alone.
+        # update_min_new_points would refuse the line of old returns too: off (the default)
+        # to see the gate alone.
         cfg = LocalizerConfig(
             update_reach_margin_m=margin, line_map="scene", update_min_new_points=0
         )
@@ -391,8 +392,8 @@ def test_a_line_of_old_returns_only_is_not_fused_again(robot, small_room):
     gives its line back from the same returns while the north wall brings new ones. Its
     information is in the filter already; with ``update_min_new_points`` 1 it is not fused
     again, with 0 it is, every extraction, and the variance across it shrinks on nothing new
-    (tour seed 34: one grown wall's line of the same 104 returns fused three times, the
-    heading 5.7 deg off with a sigma of 0.5 deg)."""
+    (tour seed 34 with the drive's own odometry noise: one grown wall's line of the same 104
+    returns fused three times, the heading 5.7 deg off with a sigma of 0.5 deg)."""
     from sim.simulator import Simulator
     from slam.config import RunConfig
 

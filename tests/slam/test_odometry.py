@@ -114,7 +114,7 @@ def test_an_encoder_glitch_is_refused_and_the_previous_increment_used(empty_room
     assert abs(taken.pose[2] - clean.pose[2]) > math.radians(10.0)
 
 
-def _drives(scene, robot, sim_cfg, windows=150, steps=60) -> list[tuple[np.ndarray, list]]:
+def _drives(scene, robot, sim_cfg, windows=150, steps=60) -> list[tuple]:
     """``windows`` drives of ``steps`` readings on ``sim_cfg``'s drive, each from a fresh start
     at random constant wheel speeds: (true start, encoder readings, true end) of each."""
     out = []
