@@ -176,9 +176,12 @@ class DoorPass:
 
     A crossing that an estimate off by more than the clearance sends at a post or a door leaf
     is blocked before the doorway: something close ahead of the front sonars, or no progress
-    along the centre line. The robot then backs off to the staging distance (phase
-    ``retreat``) and approaches again, with the estimate the failed attempt has usually
-    corrected (it saw the post or the leaf up close).
+    along the centre line. The robot then backs off (phase ``retreat``) to the staging
+    distance, and at least ``retreat_min_m`` from where it was blocked (a crossing blocked at
+    the staging pose would otherwise retry on the spot, the same way), and approaches again,
+    with the estimate the failed attempt has usually corrected: it saw the post or the leaf up
+    close, and an attempt blocked before its approach fix takes it from the retreat's
+    readings.
 
     ``opening``: the two ends of the clear span (same frame as the poses); ``depth``: wall
     thickness. The robot crosses from the side it is on to the other side.
@@ -200,6 +203,7 @@ class DoorPass:
         fix_at_m: float = 0.45,
         realign_m: float = 0.08,
         confirm_steps: int = 1,
+        retreat_min_m: float = 0.3,
     ):
         self.center, normal = door_frame(opening, pose[:2])
         self.normal = normal
@@ -219,6 +223,9 @@ class DoorPass:
         self._progress: tuple[float, int] | None = None  # best along-distance, its period
         self._periods = 0
         self._retreat_left = 0
+        self._retreat_min = retreat_min_m
+        self._retreat_to = -staging_m + 0.1  # along the centre line, where the retreat ends
+        self._retreat_fix = False  # the retreat gathers readings for the approach fix
         self._stall_periods = stall_periods
         self._confirm_steps = confirm_steps
         self._ahead = Confirm(confirm_steps)  # a false echo must not block the crossing
@@ -274,6 +281,8 @@ class DoorPass:
             self.phase, self.retries = "retreat", self.retries + 1
             self._progress = None
             self._retreat_left = self._stall_periods
+            self._retreat_to = min(-self.staging_m + 0.1, along - self._retreat_min)
+            self._retreat_fix = not self._located  # this attempt was blocked before its fix
             self._hist.clear()
             self._located = False
             self._ahead = Confirm(self._confirm_steps)
@@ -335,18 +344,30 @@ class DoorPass:
             return f"no progress through the doorway for {self._stall_periods} periods"
         return None
 
-    def retreat(self, pose: np.ndarray, ranges: np.ndarray) -> Output:
-        """Back straight off, heading on the centre line, to the staging distance (or until
-        the rear is close to something, or ``stall_periods`` have passed); done: approach
-        again."""
+    def retreat(
+        self,
+        pose: np.ndarray,
+        ranges: np.ndarray,
+        odom: np.ndarray | None = None,
+        estimate: np.ndarray | None = None,
+    ) -> Output:
+        """Back straight off, heading on the centre line, to the staging distance and at least
+        ``retreat_min_m`` from where the crossing was blocked (or until the rear is close to
+        something, or ``stall_periods`` have passed); done: approach again. ``odom`` and
+        ``estimate`` as in ``cross``: if the attempt was blocked before its approach fix, the
+        readings are gathered for it, and the retreat returns the fix when it is found."""
         _, along = self.lateral_error(pose)
         self._retreat_left -= 1
         rear = float(np.min(ranges[list(REAR)]))
-        if along <= -self.staging_m + 0.1 or rear < 0.3 or self._retreat_left <= 0:
+        if along <= self._retreat_to or rear < 0.3 or self._retreat_left <= 0:
             self.phase = "approach"
             return Output(0.0, 0.0, True)
+        fix = None
+        if self._retreat_fix:
+            est = pose if estimate is None else estimate
+            fix = self._locate(est, ranges, self.lateral_error(est)[1], odom)
         heading_err = wrap_angle(float(pose[2] - self.heading))
-        return Output(-0.15, float(np.clip(-2.0 * heading_err, -0.8, 0.8)))
+        return Output(-0.15, float(np.clip(-2.0 * heading_err, -0.8, 0.8)), fix=fix)
 
     def fix(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Where the robot is, from the sonars alone, once per crossing: the first time both

@@ -604,9 +604,11 @@ class Navigator:
         if task.kind == "door":
             door = self._behaviour
             if door.phase == "retreat":
-                o = door.retreat(pose, ranges)
+                o = door.retreat(pose, ranges, self._odom, self._est)
                 if not o.done:
-                    return self._command(o.v, o.omega, math.nan, "door")
+                    cmd = self._command(o.v, o.omega, math.nan, "door")
+                    cmd.position_fix = o.fix
+                    return cmd
                 self.posture.set_goal(door.staging, 0.04, 3.0)
                 self._reset_progress(t)
                 return self._goto(pose, ranges, t, events)

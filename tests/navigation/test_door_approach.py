@@ -158,6 +158,52 @@ def test_a_crossing_off_the_centre_line_backs_off_before_the_posts(advrob, robot
     assert geo.compose(geo.inverse(frame), true)[0] < -1.05  # back at the staging distance
 
 
+@pytest.mark.parametrize("name, located", [("right_door", True), ("left_door", False)])
+def test_a_crossing_blocked_at_the_staging_pose_backs_off_and_locates_itself(
+    advrob, robot, name, located
+):
+    """At the staging pose by the estimate, the robot 8.5 cm towards the leaf and turned
+    4.5 deg towards it (seed 19 of the consistent profile, at the right door): the leaf's end
+    is 0.2 m ahead of a front sonar within five periods, before the approach fix has its
+    readings. The retreat must not end on the spot (it did: the staging distance was
+    reached, and the four attempts went in 0.15 s); it backs off 0.3 m, the readings on the
+    way locate the robot at the right door, and the estimate that takes the fix is on the
+    true pose when the crossing is tried again. At the left door the same readings are
+    ambiguous (the fix refused four times): no fix, never a wrong one."""
+    opening, depth, frame, leaves = _door(advrob, name)
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    model = DoorModel(float(np.ptp(opening[:, 0])), depth, SONAR, mounts, leaves=leaves)
+    true = geo.compose(frame, np.array([-1.2, 0.085, math.radians(4.5)]))
+    est = geo.compose(frame, np.array([-1.2, 0.0, 0.0]))
+    door = DoorPass(opening, depth, est, sonar_xy=robot.sonar_xy)
+    door.model = model
+    door.phase = "cross"
+    rng = np.random.default_rng(11)
+    events, fixes, periods = [], [], 0
+    while door.phase != "approach" and periods < 100:
+        ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
+        if door.phase == "cross":
+            out = door.cross(est, ranges, true)
+        else:
+            out = door.retreat(est, ranges, true)
+        events += [kind for kind, _ in out.events]
+        if out.fix is not None:
+            fixes.append(out.fix[0])
+            est = out.fix[0].copy()  # the filter takes the fix
+        moved = _drive(true, out.v, out.omega)
+        est = geo.compose(est, geo.compose(geo.inverse(true), moved))  # odometry
+        true = moved
+        periods += 1
+    assert events == ["door_blocked"] and door.retries == 1 and door.phase == "approach"
+    assert periods > 20  # not on the spot: 0.3 m at 0.15 m/s
+    assert geo.compose(geo.inverse(frame), true)[0] < -1.4  # behind the staging pose
+    assert len(fixes) == int(located)
+    if located:
+        err = geo.compose(geo.inverse(true), est)
+        assert np.hypot(err[0], err[1]) < 0.03 and abs(math.degrees(err[2])) < 2.0
+
+
 @pytest.mark.parametrize("name", ["left_door", "right_door"])
 def test_a_guess_beyond_the_search_gives_no_fix_rather_than_a_wrong_one(advrob, robot, name):
     """The estimate 1.1-1.3 m wrong along the normal (the pose lies beyond the search's
