@@ -22,6 +22,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
 import json
+import math
 import resource
 import subprocess
 import sys
@@ -106,11 +107,29 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _rss_now_mb() -> tuple[float, float]:
+    """This process's resident set now, (anonymous, file-backed) in MB (Linux; NaN
+    elsewhere). The file-backed part is the mapped pages of the shared libraries (LLVM,
+    GTSAM, Rerun, OpenCV, ...), which the kernel may fault in generously: on the 2026-12-16
+    machine 246 of a single tour's 405 MB, against an anonymous 159 MB."""
+    parts = {"RssAnon:": math.nan, "RssFile:": math.nan}
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                key = line.split(maxsplit=1)[0] if line.strip() else ""
+                if key in parts:
+                    parts[key] = int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return parts["RssAnon:"], parts["RssFile:"]
+
+
 def child(scene: str, laps: int) -> None:
     """One mission of ``laps`` tours in this process; prints its figures as JSON."""
     cfg = RunConfig(scene=scene, mission=f"laps_{laps}", duration_s=400.0 * laps)
     r = pipeline.run(cfg)
     rss_mb = _peak_rss_mb()
+    anon_mb, file_mb = _rss_now_mb()
     goals = sum(s.status == "reached" for s in r.goals)
     print(
         json.dumps(
@@ -120,6 +139,8 @@ def child(scene: str, laps: int) -> None:
                 "online_s": r.online_wall_time_s,
                 "whole_s": r.wall_time_s,
                 "rss_mb": rss_mb,
+                "anon_mb": anon_mb,
+                "file_mb": file_mb,
                 "goals": f"{goals}/{len(r.goals)}",
                 "collisions": r.collisions,
             }
@@ -160,7 +181,8 @@ def scaling() -> None:
 
     print(
         "laps | simulated s | step loop s | per sim s vs 1 lap | marginal ms per sim s "
-        "(vs lap 2) | whole run s | per sim s vs 1 lap | peak RSS MB | goals | collisions"
+        "(vs lap 2) | whole run s | per sim s vs 1 lap | peak RSS MB | at the end: anon / "
+        "file MB | goals | collisions"
     )
     for r in rows:
         m = (
@@ -172,7 +194,7 @@ def scaling() -> None:
             f"{r['laps']:>4} | {r['sim_s']:>11.1f} | {r['online_s']:>11.2f} | "
             f"{r['online_s'] / r['sim_s'] / base:>18.3f} | {m:>28} | {r['whole_s']:>11.2f} | "
             f"{r['whole_s'] / r['sim_s'] / base_whole:>18.3f} | {r['rss_mb']:>11.0f} | "
-            f"{r['goals']:>5} | {r['collisions']}"
+            f"{r['anon_mb']:>9.0f} / {r['file_mb']:<4.0f} | {r['goals']:>5} | {r['collisions']}"
         )
     short = [r for r in rows if r["laps"] in LAPS]
     linear = all(abs(r["online_s"] / r["sim_s"] / base - 1.0) <= 0.10 for r in short)
@@ -185,7 +207,8 @@ def scaling() -> None:
         f"second, its laps after the first "
         f"{marginal(hour) / marginal(rows[1]):.3f} of the second lap's; peak RSS "
         f"{hour['rss_mb']:.0f} MB, target < {TARGET_RSS_MB:.0f} for an hour: "
-        f"{verdict(hour['rss_mb'] < TARGET_RSS_MB)}"
+        f"{verdict(hour['rss_mb'] < TARGET_RSS_MB)} (at its end {hour['anon_mb']:.0f} MB "
+        f"anonymous, {hour['file_mb']:.0f} MB of mapped files)"
     )
 
 
