@@ -77,6 +77,12 @@ class NavigationConfig(StrictModel):
     goal_timeout_s: float = Field(120.0, gt=0)
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
     stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
+    stuck_place_fix: bool = Field(
+        False,
+        description="after an escape, try the next place fix window whatever the estimate's "
+        "std (place_fix_sigma_m): an estimate 10 cm off with a std of 7.5 cm kept the robot "
+        "from a goal beside a plant",
+    )
     stuck_radius_m: float = Field(
         0.1,
         ge=0,
@@ -410,6 +416,7 @@ class Navigator:
         self._lost = False
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
         self._place_k = -1  # the period the place fixes' window last took a reading
+        self._stuck_fix = False
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
         self._place_models: dict[tuple, tuple[DoorModel | None, np.ndarray]] = {}
         # The place models of the scene's faces, by the faces in reach (the scene check's and
@@ -453,6 +460,7 @@ class Navigator:
     def _start(self, t: float, pose: np.ndarray, ranges: np.ndarray, events: list[Event]) -> None:
         self.index += 1
         self._escape = None
+        self._stuck_fix = False  # an escape asks for a place fix whatever the std
         self._behaviour = None
         self._held = None
         self._place_hist.clear()
@@ -749,7 +757,10 @@ class Navigator:
         if self._lost_fixes():
             return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
-        place = self._place(pose) if sd > cfg.place_fix_sigma_m else None
+        # A robot stuck near its goal may be stuck because its estimate is off, however
+        # certain: the first window after an escape is tried whatever the std.
+        place = self._place(pose) if sd > cfg.place_fix_sigma_m or self._stuck_fix else None
+        self._stuck_fix = False
         if place is None and 0 < cfg.scene_fix_sigma_m < sd and self._scene_faces is not None:
             model = DoorModel.around(
                 self._scene_faces, pose[:2], cfg.door_model_radius_m, self.sonar,
@@ -927,6 +938,7 @@ class Navigator:
             )
         )
         self._escape = _Escape(ranges, back=True, free_deg=self._turn_room(pose, t))
+        self._stuck_fix = self.cfg.stuck_place_fix
         self._progress_t = t
         self._track.clear()
         return False

@@ -289,6 +289,46 @@ def test_an_uncertain_estimate_is_located_on_the_way_to_a_goal(advrob, robot):
     assert _goal_run(advrob, robot, confident)[0] is None
 
 
+@pytest.mark.parametrize("stuck_place_fix", [True, False])
+def test_a_stuck_robot_is_located_however_certain_its_estimate(advrob, robot, stuck_place_fix):
+    """The robot held 0.6 m from ghost_default (something it cannot see pins it), its
+    estimate 10 cm off with a std of 7.5 cm, below ``place_fix_sigma_m``: no place fix while it
+    is stuck; when the escape starts (10 s), ``stuck_place_fix`` tries one window whatever the
+    std, and it finds the true pose (consistent profile seed 11: 10 cm off, std 7.5 cm, stuck
+    beside the plant until the goal was given up)."""
+    f0 = advrob.f0_pose
+    goal = geo.compose(f0, advrob.scene.goal("ghost_default").as_array())
+    tasks = [
+        Task(
+            "goal", "ghost_default", pose=goal, faces=advrob.faces_near(goal[:2], 2.0, np.zeros(3))
+        )
+    ]
+    cfg = NavigationConfig(stuck_place_fix=stuck_place_fix)
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, advrob.bounds, 0.05, sonar=SONAR)
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    true = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
+    offset = np.array([0.08, -0.06, math.radians(1.0)])
+    cov = np.diag([0.075**2, 0.075**2, math.radians(2.0) ** 2])
+    rng = np.random.default_rng(5)
+    fixes, stuck_at = [], None
+    for k in range(260):
+        ranges = sonar.add_noise(sonar.exact_mounted(mounts, true), rng)
+        cmd = nav.update(true + offset, ranges, 0.05 * k, true.copy(), cov)
+        if stuck_at is None and any(e.kind == "stuck" for e in cmd.events):
+            stuck_at = k
+        if cmd.position_fix is not None:
+            fixes.append((k, cmd.position_fix[0]))
+    assert stuck_at is not None and 195 <= stuck_at <= 205  # stuck_s = 10 s
+    if not stuck_place_fix:
+        assert fixes == []
+        return
+    assert [k for k, _ in fixes] == [stuck_at]
+    z = fixes[0][1]
+    assert np.hypot(*(z[:2] - true[:2])) < 0.03
+    assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 3.0  # the fix's std is 4 deg
+
+
 def test_the_fixes_serve_the_estimate_whatever_drives(advrob, robot):
     """Driving with the true pose (the oracle) and given the localiser's uncertain estimate
     beside it, the navigator takes the place fix around the estimate, as when the estimate
