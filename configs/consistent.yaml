@@ -1,9 +1,10 @@
 # A consistent EKF (README "Localisation": python -m slam.run --config configs/consistent.yaml):
 # the odometry noise of the default drive itself and no line fused twice, for studies of the
-# filter's consistency (NEES, NIS). Measured on the EKF-driven tour: mean NEES 2.59 / 3.00 on
-# seeds 0-19 / 20-39, inside the band [2.02, 4.16] on both (the default: 1.93 / 3.45), and
-# 2.76 on the 100-seed sweep, inside [2.54, 3.50] (2.15); the same accuracy. The default keeps
-# a margin because the kidnapped runs need it: 506 of 540 goals on 60 seeds against 533.
+# filter's consistency (NEES, NIS). Measured on the EKF-driven tour: mean NEES 2.35 / 3.07 on
+# seeds 0-19 / 20-39, inside the band [2.02, 4.16] on both (the default: 1.91 / 3.45), 360/360
+# goals, the same accuracy; 2.76 on the 100-seed sweep, inside [2.54, 3.50] (2.15), measured
+# before the door retreat and stuck_place_fix. The default keeps a margin because the
+# kidnapped runs need it: 517 of 540 goals on 60 seeds against 524.
 localisation:
   odometry:
     k_r_m: 2.5e-5         # the drive's slip, 0.5 cm/sqrt(m) per wheel, squared (default 5e-5)
@@ -15,3 +16,6 @@ navigation:
     # cells a pit: without it, this filter's sweep had 9 collisions (the runs looked at: a
     # stuck escape just after the right door).
     navfn_free_robot: false
+  # After an escape, a place fix whatever the std: a consistent filter's std is smaller, and
+  # an estimate 10 cm off with a std of 7.5 cm kept seed 11 from ghost_default.
+  stuck_place_fix: true

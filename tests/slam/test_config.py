@@ -39,7 +39,7 @@ def test_the_shipped_configs_load(path):
     if path.stem == "consistent":
         odo = cfg.localisation.odometry
         assert odo.k_r_m == odo.k_l_m == 2.5e-5 and cfg.localisation.update_min_new_points == 1
-        assert not cfg.navigation.dwa.navfn_free_robot
+        assert not cfg.navigation.dwa.navfn_free_robot and cfg.navigation.stuck_place_fix
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 
