@@ -460,7 +460,7 @@ class Navigator:
     def _start(self, t: float, pose: np.ndarray, ranges: np.ndarray, events: list[Event]) -> None:
         self.index += 1
         self._escape = None
-        self._stuck_fix = False  # an escape asks for a place fix whatever the std
+        self._stuck_fix = False  # no escape's place fix pending for the new step
         self._behaviour = None
         self._held = None
         self._place_hist.clear()
