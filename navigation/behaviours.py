@@ -177,8 +177,8 @@ class DoorPass:
     A crossing that an estimate off by more than the clearance sends at a post or a door leaf
     is blocked before the doorway: something close ahead of the front sonars, or no progress
     along the centre line. The robot then backs off (phase ``retreat``) to the staging
-    distance, and at least ``retreat_min_m`` from where it was blocked (a crossing blocked at
-    the staging pose would otherwise retry on the spot, the same way), and approaches again,
+    distance, or ``retreat_min_m`` behind where it was blocked if that was at or behind the
+    staging distance (it would otherwise retry on the spot, the same way), and approaches again,
     with the estimate the failed attempt has usually corrected: it saw the post or the leaf up
     close, and an attempt blocked before its approach fix takes it from the retreat's
     readings.
@@ -281,7 +281,10 @@ class DoorPass:
             self.phase, self.retries = "retreat", self.retries + 1
             self._progress = None
             self._retreat_left = self._stall_periods
-            self._retreat_to = min(-self.staging_m + 0.1, along - self._retreat_min)
+            # Blocked at or behind the staging distance, the retreat would end on the spot.
+            self._retreat_to = -self.staging_m + 0.1
+            if along <= self._retreat_to:
+                self._retreat_to = along - self._retreat_min
             self._retreat_fix = not self._located  # this attempt was blocked before its fix
             self._hist.clear()
             self._located = False
@@ -351,9 +354,12 @@ class DoorPass:
         odom: np.ndarray | None = None,
         estimate: np.ndarray | None = None,
     ) -> Output:
-        """Back straight off, heading on the centre line, to the staging distance and at least
-        ``retreat_min_m`` from where the crossing was blocked (or until the rear is close to
-        something, or ``stall_periods`` have passed); done: approach again. ``odom`` and
+        """Back straight off, heading on the centre line, to the staging distance, or
+        ``retreat_min_m`` behind where the crossing was blocked if that was at or behind it
+        (or until the rear is close to something, or ``stall_periods`` have passed); done:
+        approach again. (Backing off 0.3 m from every block, a first version, took the
+        20-tour mission of benchmarks/bench_pipeline.py from 179 to 113 of 180 goals: stuck
+        everywhere after 45 minutes, not understood.) ``odom`` and
         ``estimate`` as in ``cross``: if the attempt was blocked before its approach fix, the
         readings are gathered for it, and the retreat returns the fix when it is found."""
         _, along = self.lateral_error(pose)
