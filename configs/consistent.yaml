@@ -1,6 +1,6 @@
 # A consistent EKF (README "Localisation": python -m slam.run --config configs/consistent.yaml):
 # the odometry noise of the default drive itself and no line fused twice, for studies of the
-# filter's consistency (NEES, NIS). Measured on the EKF-driven tour: mean NEES 2.35 / 3.07 on
+# filter's consistency (NEES, NIS). Measured on the EKF-driven tour: mean NEES 2.37 / 3.08 on
 # seeds 0-19 / 20-39, inside the band [2.02, 4.16] on both (the default: 1.91 / 3.45), 360/360
 # goals, the same accuracy; 2.76 on the 100-seed sweep, inside [2.54, 3.50] (2.15), measured
 # before the door retreat and stuck_place_fix. The default keeps a margin because the
