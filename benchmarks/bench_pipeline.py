@@ -92,36 +92,39 @@ def _scene_with_laps(folder: Path) -> Path:
     return path
 
 
+def _status_mb(*keys: str) -> dict[str, float]:
+    """Fields of ``/proc/self/status`` in MB (``VmHWM``, ``RssAnon``, ...; NaN if absent or
+    not on Linux)."""
+    found = dict.fromkeys(keys, math.nan)
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key in found:
+                    found[key] = int(value.split()[0]) / 1024.0
+    except OSError:
+        pass
+    return found
+
+
 def _peak_rss_mb() -> float:
     """This process's peak resident set size. On Linux the high-water mark of its own address
     space (``VmHWM``): ``getrusage``'s ``ru_maxrss`` of a process started by fork or vfork and
     exec keeps the parent's peak when that was higher, so a child of the benchmark would
     report the benchmark's own peak (that happened: 307 and 416 MB for every mission length)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _status_mb("VmHWM")["VmHWM"]
+    return (
+        peak if math.isfinite(peak) else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    )
 
 
 def _rss_now_mb() -> tuple[float, float]:
-    """This process's resident set now, (anonymous, file-backed) in MB (Linux; NaN
-    elsewhere). The file-backed part is the mapped pages of the shared libraries (LLVM,
-    GTSAM, Rerun, OpenCV, ...), which the kernel may fault in generously: on the 2026-12-16
-    machine 246 of a single tour's 405 MB, against an anonymous 159 MB."""
-    parts = {"RssAnon:": math.nan, "RssFile:": math.nan}
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                key = line.split(maxsplit=1)[0] if line.strip() else ""
-                if key in parts:
-                    parts[key] = int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return parts["RssAnon:"], parts["RssFile:"]
+    """This process's resident set now, (anonymous, file-backed) in MB. The file-backed part
+    is the mapped pages of the shared libraries (LLVM, GTSAM, Rerun, OpenCV, ...), which the
+    kernel may fault in generously: on the 2026-12-16 machine, just after the install, 246 of
+    a single tour's 405 MB, against an anonymous 159 MB."""
+    parts = _status_mb("RssAnon", "RssFile")
+    return parts["RssAnon"], parts["RssFile"]
 
 
 def child(scene: str, laps: int) -> None:

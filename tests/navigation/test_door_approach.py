@@ -241,6 +241,26 @@ def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot
     assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
 
 
+@pytest.mark.parametrize("start, end", [(-0.95, -1.1), (-1.15, -1.45)])
+def test_the_retreat_backs_off_farther_only_when_blocked_at_the_staging_distance(robot, start, end):
+    """Blocked 0.25 m past the staging distance (1.2 m; the retreat ends 0.1 m short of it),
+    the robot backs off to that distance, as it always did; blocked behind it, 0.3 m farther
+    than where it was blocked. (Backing off 0.3 m from every block took the 20-tour mission
+    from 179 to 113 of 180 goals.)"""
+    opening = np.array([[-0.385, 0.0], [0.385, 0.0]])
+    pose = np.array([0.0, start, math.pi / 2])  # facing the door, ``start`` along its normal
+    door = DoorPass(opening, 0.18, pose, sonar_xy=robot.sonar_xy)
+    door.phase = "cross"
+    spike = np.full(robot.n_sonars, np.inf)
+    spike[3] = 0.1
+    assert [kind for kind, _ in door.cross(pose, spike).events] == ["door_blocked"]
+    clear = np.full(robot.n_sonars, np.inf)
+    while door.phase == "retreat":
+        out = door.retreat(pose, clear)
+        pose = pose + np.array([0.0, out.v * 0.05, 0.0])
+    assert pose[1] == pytest.approx(end, abs=0.01)
+
+
 def _goal_run(advrob, robot, cov, steps=45, offset=(0.2, -0.15, 4.0), oracle=False):
     """The navigator heading for ghost_default (0.8 m from the partition, beside a plant),
     its estimate 25 cm and 4 deg off (``offset``: x, y, deg) while the robot creeps towards
