@@ -50,6 +50,16 @@ from sim.strict import StrictModel
 PLACE_FIX_SIGMA = (0.08, 0.08, math.radians(4.0))
 
 
+def _ring_points(rings: int, spacing: float) -> np.ndarray:
+    """(M, 2) offsets: the origin, then ``rings`` rings, ring i of 6 i points at i
+    ``spacing`` from it (a hexagonal cover), nearest first."""
+    pts = [np.zeros(2)]
+    for i in range(1, rings + 1):
+        a = np.arange(6 * i) * (2 * math.pi / (6 * i))
+        pts.extend(i * spacing * np.column_stack([np.cos(a), np.sin(a)]))
+    return np.array(pts)
+
+
 class NavigationConfig(StrictModel):
     """How the navigator avoids obstacles, gets unstuck and passes doors."""
 
@@ -162,6 +172,17 @@ class NavigationConfig(StrictModel):
     lost_fix_tries: int = Field(
         20, ge=0, description="... at most this many times each time the localiser gets lost"
     )
+    lost_fix_rings: int = Field(
+        0,
+        ge=0,
+        description="... centred in turn, one window each, on the estimate and on this many "
+        "rings of points around it (ring i: 6 i points at i lost_fix_ring_m), back to the "
+        "estimate after a fix: the scene check may say lost only when the estimate is beyond "
+        "the search (kidnapped consistent-profile seed 14: 1.4 m off, 14 s later), where the "
+        "scene often has no faces either. Needs localisation.lost_fix_adopt (else the fix that "
+        "would confirm one found off the estimate is searched around the estimate again)",
+    )
+    lost_fix_ring_m: float = Field(1.0, gt=0, description="... the rings' spacing")
     scene_check_explained: float = Field(
         0.3,
         ge=0,
@@ -415,6 +436,8 @@ class Navigator:
         self._pose_cov: np.ndarray | None = None
         self._lost = False
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
+        self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
+        self._lost_centres = _ring_points(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._stuck_fix = False
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
@@ -558,7 +581,7 @@ class Navigator:
         self._est = est = pose if estimate is None else estimate
         lost = lost and pose_cov is not None
         if lost and not self._lost:
-            self._lost_tries = 0
+            self._lost_tries = self._lost_centre = 0
         self._pose_cov, self._lost = pose_cov, lost
         verdict = None
         if self.scene_check is not None and pose_cov is not None and odom_pose is not None:
@@ -820,16 +843,23 @@ class Navigator:
 
     def _lost_fix(self, pose: np.ndarray, frames: np.ndarray, ranges: np.ndarray):
         """A place fix for a lost estimate: the readings against the scene's faces within
-        ``door_model_radius_m`` of it, searched within ``lost_fix_search_m`` and
-        ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error); the
-        next try a window later."""
+        ``door_model_radius_m`` of the search's centre, searched within ``lost_fix_search_m``
+        and ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error);
+        the centre is the estimate, or with ``lost_fix_rings`` the next of the points around
+        it that has faces in reach; the next try a window later."""
         cfg = self.cfg
         self._place_wait = self._place_hist.maxlen
-        faces = geo.transform_faces(geo.inverse(pose), self._scene_faces)
-        model = DoorModel.around(
-            faces, np.zeros(2), cfg.door_model_radius_m, self.sonar, self._mounts
-        )
-        if model is None:
+        for _ in range(len(self._lost_centres)):
+            centre = pose.copy()
+            centre[:2] += self._lost_centres[self._lost_centre]
+            self._lost_centre = (self._lost_centre + 1) % len(self._lost_centres)
+            faces = geo.transform_faces(geo.inverse(centre), self._scene_faces)
+            model = DoorModel.around(
+                faces, np.zeros(2), cfg.door_model_radius_m, self.sonar, self._mounts
+            )
+            if model is not None:
+                break
+        else:
             return None
         half_m = cfg.lost_fix_search_m
         half = (half_m, half_m, math.radians(cfg.lost_fix_search_deg))
@@ -843,10 +873,13 @@ class Navigator:
         # windows at 35 deg: 196 right, 3 wrong; within 5 %: 198 right, 6 wrong). Within 5 %,
         # two wrong ones 9-10 cm / 9-11 deg off agreed on EKF-driven seed 12 and re-localised
         # it beside the right door's leaf, which it then pushed into.
-        return pose_fix(
-            model, pose, frames, ranges, pose, half, 1.5, PLACE_FIX_SIGMA,
+        fix = pose_fix(
+            model, centre, frames, ranges, centre, half, 1.5, PLACE_FIX_SIGMA,
             minima=8, stride=6, min_echoes=40, ambiguity=0.2,
         )  # fmt: skip
+        if fix is not None:
+            self._lost_centre = 0  # the next around the estimate, which takes it (adopt)
+        return fix
 
     def _door_model(self, door: Doorway, door_pose: np.ndarray) -> DoorModel | None:
         """The approach fix's model of ``door`` seen from the side ``door_pose`` (the door

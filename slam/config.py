@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from navigation.navigator import NavigationConfig
 from navigation.posture import PostureConfig, PostureGains
@@ -92,6 +92,12 @@ class RunConfig(StrictModel):
     grid: GridConfig = GridConfig()
     graph: GraphConfig = GraphConfig()
     log: LogConfig = LogConfig()
+
+    @model_validator(mode="after")
+    def _rings_need_adopt(self) -> RunConfig:
+        if self.navigation.lost_fix_rings and not self.localisation.lost_fix_adopt:
+            raise ValueError("navigation.lost_fix_rings needs localisation.lost_fix_adopt")
+        return self
 
 
 def parse_config(data: dict[str, Any], source: str) -> RunConfig:

@@ -218,6 +218,14 @@ class LocalizerConfig(StrictModel):
         "re-localised it); else the earlier one is kept",
     )
     lost_confirm_move_deg: float = Field(5.0, ge=0, description="... or turned this")
+    lost_fix_adopt: bool = Field(
+        False,
+        description="while lost, a place fix kept to be confirmed also becomes the estimate "
+        "(the loss goes on): the next fix is then searched around it, not around the lost "
+        "estimate, which drives on with its error (kidnapped consistent-profile seed 18: a "
+        "first fix 2 cm off, the next windows in the open room without echoes, and the "
+        "estimate 20 deg off walked out of the search and 2.7 m away)",
+    )
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -626,7 +634,10 @@ class Localizer:
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
             if prev is None or not self._fixes_agree(prev, z, *tol, self.cfg.lost_confirm_readings):
-                return "refused", f"{what} at {where} while lost: kept to be confirmed"
+                if not self.cfg.lost_fix_adopt:
+                    return "refused", f"{what} at {where} while lost: kept to be confirmed"
+                self.ekf.relocalise_position(z, cov)
+                return "refused", f"{what} at {where} while lost: taken, to be confirmed"
             self._pending_fix = None
             self.ekf.relocalise_position(z, cov)
             self.lost, self._misses, self._offsets = False, 0, []

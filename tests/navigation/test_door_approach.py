@@ -10,7 +10,7 @@ import pytest
 
 from navigation.behaviours import DoorPass
 from navigation.doorfix import DoorModel
-from navigation.navigator import NavigationConfig, Navigator, Task
+from navigation.navigator import NavigationConfig, Navigator, Task, _ring_points
 from navigation.posture import PostureConfig
 from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
@@ -406,6 +406,40 @@ def test_a_lost_estimate_is_located_against_the_scene_wherever_it_has_faces(advr
     assert np.hypot(*(z[:2] - true[:2])) < 0.03
     assert abs(math.degrees(geo.wrap_angle(z[2] - true[2]))) < 1.5
     assert _lost_run(advrob, robot, lost=False)[0] is None  # confident, not lost: no fix
+
+
+def test_ring_points_cover_the_plane_nearest_first():
+    pts = _ring_points(2, 1.0)
+    assert len(pts) == 1 + 6 + 12
+    assert np.all(np.diff(np.hypot(*pts.T)) >= -1e-12)
+    # Every point within 2 m lies within 0.75 m (the lost search's half-width) of one of them.
+    g = np.mgrid[-2:2:0.05, -2:2:0.05].reshape(2, -1).T
+    g = g[np.hypot(*g.T) <= 2.0]
+    nearest = np.min(np.abs(g[:, None, :] - pts[None]).max(axis=2), axis=1)
+    assert nearest.max() <= 0.75
+
+
+def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
+    """A lost estimate 1.2 m and 15 deg off, beyond the 0.75 m of the search: with
+    ``lost_fix_rings`` the windows are searched around points about it in turn, and the
+    first fix is the true pose, within 3 cm and 1.5 deg; searched around the estimate only,
+    no window gives it."""
+    off = np.array([1.2, 0.0, math.radians(15.0)])
+    found = {}
+    for rings in (0, 2):
+        cfg = NavigationConfig(lost_fix_rings=rings)
+        fixes = [
+            (c.position_fix[0], t)
+            for c, t in _creep(advrob, robot, off, True, 7 * 30 + 5, cfg=cfg)
+            if c.position_fix is not None
+        ]
+        found[rings] = [
+            np.hypot(*(z[:2] - t[:2])) < 0.03
+            and abs(math.degrees(geo.wrap_angle(z[2] - t[2]))) < 1.5
+            for z, t in fixes
+        ]
+    assert not any(found[0])
+    assert found[2] and found[2][0]
 
 
 def test_an_uncertain_estimate_is_located_against_the_scene_wherever_it_has_faces(advrob, robot):

@@ -267,6 +267,28 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
     assert loc.position_fix(loc.ekf.pose + np.array([0.02, 0.0, 0.0]), R)[0] == "fused"
 
 
+def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
+    """With ``lost_fix_adopt`` a lost filter's kept fix becomes its estimate at once (the next
+    fix is then searched around it) and the loss goes on until a second one confirms it;
+    without, the estimate stays where it was."""
+    start = np.array([4.3, 1.2, -math.pi / 2])
+    R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
+    fix = start + np.array([0.4, -0.3, math.radians(20.0)])
+    for adopt in (False, True):
+        loc = Localizer(robot, LocalizerConfig(lost_fix_adopt=adopt), start_f0=start)
+        loc.lost = True
+        kind, text = loc.position_fix(fix, R, confirm=True)
+        assert kind == "refused" and loc.lost
+        assert ("taken, to be confirmed" in text) == adopt
+        np.testing.assert_allclose(loc.ekf.pose, fix if adopt else start)
+        if adopt:
+            np.testing.assert_allclose(loc.ekf.cov, R)
+    # The kept fix, carried by the odometry, confirms the next one as without the option.
+    again = fix + np.array([0.01, 0.0, _turn(loc, 6.0)])
+    assert loc.position_fix(again, R, confirm=True)[0] == "relocalised" and not loc.lost
+    np.testing.assert_allclose(loc.ekf.pose, again)
+
+
 def test_a_lost_filters_fixes_confirm_each_other_over_lost_confirm_readings(robot):
     """While lost, the kept fix confirms a later one up to ``lost_confirm_readings`` readings
     apart (a lost robot's fixes come sparse), beyond ``fix_confirm_readings``; after that it
