@@ -48,6 +48,7 @@ from sim.strict import StrictModel
 # goal's surroundings 8.1 cm and 3.9 deg, a doorway's approach 4.9 cm and 3.0 deg); searched
 # within 3 sigma as now, 65 fixes: 6.7 cm and 3.2 deg, 3.0 cm and 1.9 deg.
 PLACE_FIX_SIGMA = (0.08, 0.08, math.radians(4.0))
+LOST_FIX_MIN_ECHOES = 40  # a lost fix's window needs this many (``_lost_fix``)
 
 
 def _ring_points(rings: int, spacing: float) -> np.ndarray:
@@ -849,6 +850,11 @@ class Navigator:
         it that has faces in reach; the next try a window later."""
         cfg = self.cfg
         self._place_wait = self._place_hist.maxlen
+        if len(self._lost_centres) > 1 and np.isfinite(ranges).sum() < LOST_FIX_MIN_ECHOES:
+            # Refused anyway: with rings no try, and the ring waits for a window that can tell
+            # (in the open room an estimate that had taken a right fix went on round the rings,
+            # windows of few echoes, and took a wrong one 2.9 m off: nominal tour seed 38).
+            return None
         for _ in range(len(self._lost_centres)):
             centre = pose.copy()
             centre[:2] += self._lost_centres[self._lost_centre]
@@ -875,7 +881,7 @@ class Navigator:
         # it beside the right door's leaf, which it then pushed into.
         fix = pose_fix(
             model, centre, frames, ranges, centre, half, 1.5, PLACE_FIX_SIGMA,
-            minima=8, stride=6, min_echoes=40, ambiguity=0.2,
+            minima=8, stride=6, min_echoes=LOST_FIX_MIN_ECHOES, ambiguity=0.2,
         )  # fmt: skip
         if fix is not None:
             self._lost_centre = 0  # the next around the estimate, which takes it (adopt)

@@ -221,10 +221,11 @@ class LocalizerConfig(StrictModel):
     lost_fix_adopt: bool = Field(
         False,
         description="while lost, a place fix kept to be confirmed also becomes the estimate "
-        "(the loss goes on): the next fix is then searched around it, not around the lost "
-        "estimate, which drives on with its error (kidnapped consistent-profile seed 18: a "
-        "first fix 2 cm off, the next windows in the open room without echoes, and the "
-        "estimate 20 deg off walked out of the search and 2.7 m away)",
+        "(the loss goes on, and only the confirmation, not the scene check, ends it): the "
+        "next fix is then searched around it, not around the lost estimate, which drives on "
+        "with its error (kidnapped consistent-profile seed 18: a first fix 2 cm off, the next "
+        "windows in the open room without echoes, and the estimate 20 deg off walked out of "
+        "the search and 2.7 m away)",
     )
     divergence_extractions: int = Field(
         3,
@@ -345,6 +346,7 @@ class Localizer:
         # An unconfirmed fix that failed the gate: (pose in F0, covariance, odometry pose,
         # reading count).
         self._pending_fix: tuple[np.ndarray, np.ndarray, np.ndarray, int] | None = None
+        self._adopted_k: int | None = None  # when the estimate took a lost fix (lost_fix_adopt)
         # The map the heading re-localisation is checked against (the pipeline's online grid),
         # and its cells next to occupied ones as they were 10-20 s ago: the newest returns were
         # mapped with the doubtful pose.
@@ -479,7 +481,7 @@ class Localizer:
             # The test: do the lines of the newest returns fit?
             fresh_fit = bool(fresh & fitted)
             self._misses = 0 if fresh_fit else self._misses + 1
-            if fresh_fit and self.lost and not self._lost_by_scene:
+            if fresh_fit and self.lost and not self._lost_by_scene and not self._adopted():
                 self.lost, self._offsets = False, []
                 out.events.append(("recovered", "lines fit the map again: tracking"))
             if self._misses >= self.cfg.divergence_extractions and not self.lost:
@@ -526,7 +528,7 @@ class Localizer:
         )
 
     def _lose(self) -> None:
-        self.lost = True
+        self.lost, self._adopted_k = True, None
         self.buffer.clear(keep_readings=self.cfg.divergence_fresh_readings or 0)
 
     def declare_lost(self) -> None:
@@ -541,12 +543,24 @@ class Localizer:
         self._lose()
         self._lost_by_scene = True
 
-    def declare_found(self) -> None:
+    def declare_found(self) -> bool:
         """The estimate is found by other evidence (the scene check: the echoes are where the
-        scene puts them): the loss ends, whoever declared it."""
+        scene puts them): the loss ends, whoever declared it, and True; but not while the
+        estimate is a lost fix waiting to be confirmed (``lost_fix_adopt``): False. (A wrong
+        fix may explain every echo of a few windows: on slip-burst seed 9 one 3 m and 91 deg
+        off explained 60 of 60 on three checks.)"""
+        if self._adopted():
+            return False
         if self.lost:
             self.found_by_scene += 1
         self.lost, self._lost_by_scene, self._misses, self._offsets = False, False, 0, []
+        return True
+
+    def _adopted(self) -> bool:
+        """Whether the estimate is a lost fix (``lost_fix_adopt``) taken at most
+        ``lost_confirm_readings`` ago and not confirmed: only its confirmation ends the loss."""
+        k = self._adopted_k
+        return self.lost and k is not None and self._k - k <= self.cfg.lost_confirm_readings
 
     def _relocalise_heading(
         self, lines: list[Line], newest: np.ndarray, out: LocalizerOutput
@@ -637,12 +651,20 @@ class Localizer:
                 if not self.cfg.lost_fix_adopt:
                     return "refused", f"{what} at {where} while lost: kept to be confirmed"
                 self.ekf.relocalise_position(z, cov)
+                self._adopted_k = self._k
                 return "refused", f"{what} at {where} while lost: taken, to be confirmed"
-            self._pending_fix = None
-            self.ekf.relocalise_position(z, cov)
+            how = "re-localised"
+            if self._adopted():
+                # The estimate is the kept fix carried by the odometry since: the two, from
+                # windows of their own, are fused rather than the second one taken alone.
+                self.ekf.update_position(z, cov, math.inf)
+                how = "fused with the one taken"
+            else:
+                self.ekf.relocalise_position(z, cov)
+            self._pending_fix = self._adopted_k = None
             self.lost, self._misses, self._offsets = False, 0, []
             self._lost_by_scene = False
-            return "relocalised", f"{what} at {where} confirmed while lost: re-localised"
+            return "relocalised", f"{what} at {where} confirmed while lost: {how}"
         gate = self.cfg.pose_fix_gate if pose else self.cfg.door_fix_gate
         nis = self.ekf.update_position(z, cov, gate)
         if nis is not None:

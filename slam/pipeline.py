@@ -452,8 +452,8 @@ def run(
                 kind, text = command.scene_check
                 if kind == "lost":
                     localizer.declare_lost()
-                else:
-                    localizer.declare_found()
+                elif not localizer.declare_found():
+                    text += ", not taken: a lost fix waits to be confirmed"
                 logger.event(f"t={frame.t:.2f} s: {text}", "WARN" if kind == "lost" else "INFO")
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:

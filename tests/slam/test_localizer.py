@@ -269,8 +269,9 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
 
 def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
     """With ``lost_fix_adopt`` a lost filter's kept fix becomes its estimate at once (the next
-    fix is then searched around it) and the loss goes on until a second one confirms it;
-    without, the estimate stays where it was."""
+    fix is then searched around it) and the loss goes on, whatever the scene check says,
+    until a second one confirms it, with which it is fused; without, the estimate stays where
+    it was."""
     start = np.array([4.3, 1.2, -math.pi / 2])
     R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
     fix = start + np.array([0.4, -0.3, math.radians(20.0)])
@@ -283,10 +284,28 @@ def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
         np.testing.assert_allclose(loc.ekf.pose, fix if adopt else start)
         if adopt:
             np.testing.assert_allclose(loc.ekf.cov, R)
-    # The kept fix, carried by the odometry, confirms the next one as without the option.
-    again = fix + np.array([0.01, 0.0, _turn(loc, 6.0)])
-    assert loc.position_fix(again, R, confirm=True)[0] == "relocalised" and not loc.lost
-    np.testing.assert_allclose(loc.ekf.pose, again)
+        # The scene check's "found" ends the loss, but not while a taken fix waits: a wrong
+        # one may explain every echo for a while.
+        assert loc.declare_found() != adopt and loc.lost == adopt
+    still = np.zeros(2)
+    for _ in range(loc.cfg.lost_confirm_readings + 1):
+        loc.step(still, np.full(robot.n_sonars, np.inf))
+    assert loc.declare_found() and not loc.lost  # it waited too long: found again
+    loc.lost = True
+    assert "taken" in loc.position_fix(fix, R, confirm=True)[1]  # the old one too old
+    # Driven 8 cm straight on, the estimate (the kept fix, carried by the odometry) and the
+    # next fix, 2 cm beside that, agree: the two are fused, half-way, and the loss ends.
+    angles = np.zeros(2)
+    for _ in range(8):
+        angles += 0.01 / robot.wheel_radius_m
+        loc.step(angles.copy(), np.full(robot.n_sonars, np.inf))
+    carried = loc.ekf.pose.copy()
+    assert np.hypot(*(carried[:2] - fix[:2])) == pytest.approx(0.08, abs=0.005)
+    again = carried + np.array([0.02, 0.0, 0.0])
+    kind, text = loc.position_fix(again, R, confirm=True)
+    assert kind == "relocalised" and "fused" in text and not loc.lost
+    np.testing.assert_allclose(loc.ekf.pose, carried + np.array([0.01, 0.0, 0.0]), atol=2e-3)
+    assert loc.ekf.cov[0, 0] < 0.6 * R[0, 0]
 
 
 def test_a_lost_filters_fixes_confirm_each_other_over_lost_confirm_readings(robot):
