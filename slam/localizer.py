@@ -227,6 +227,13 @@ class LocalizerConfig(StrictModel):
         "windows in the open room without echoes, and the estimate 20 deg off walked out of "
         "the search and 2.7 m away)",
     )
+    lost_fix_adopt_min_echoes: int = Field(
+        80,
+        ge=0,
+        description="... only a fix from a window of at least this many echoes (on the "
+        "nominal tour two taken from 53 and 69 were 18-19 deg off and never confirmed; right "
+        "ones came from 57-162)",
+    )
     divergence_extractions: int = Field(
         3,
         ge=1,
@@ -619,7 +626,7 @@ class Localizer:
         )
 
     def position_fix(
-        self, z: np.ndarray, cov: np.ndarray, confirm: bool = False
+        self, z: np.ndarray, cov: np.ndarray, confirm: bool = False, echoes: int | None = None
     ) -> tuple[str, str]:
         """Fuse a measured position of the base point in F0 (a door passage), or a measured
         pose (a door approach); returns what happened (``fused``, ``relocalised`` or
@@ -636,7 +643,10 @@ class Localizer:
         ``lost_confirm_readings`` before, agrees within ``lost_confirm_m`` and
         ``lost_confirm_deg`` (and ends the loss), else it is kept for the next; one taken
         before the robot moved ``lost_confirm_move_m`` or turned ``lost_confirm_move_deg``
-        since the one kept is refused, which stays kept."""
+        since the one kept is refused, which stays kept. With ``lost_fix_adopt`` the one kept
+        also becomes the estimate meanwhile, unless ``echoes`` (its window's, if given) are
+        fewer than ``lost_fix_adopt_min_echoes``, and the one that confirms it is fused with
+        it."""
         z = np.array(z, dtype=float)  # a copy: a pending fix keeps it
         pose = len(z) == 3
         where = f"({z[0]:.3f}, {z[1]:.3f}" + (f", {math.degrees(z[2]):.1f} deg)" if pose else ")")
@@ -648,7 +658,8 @@ class Localizer:
             self._pending_fix = (z, cov, self.odometry.pose.copy(), self._k)
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
             if prev is None or not self._fixes_agree(prev, z, *tol, self.cfg.lost_confirm_readings):
-                if not self.cfg.lost_fix_adopt:
+                few = echoes is not None and echoes < self.cfg.lost_fix_adopt_min_echoes
+                if not self.cfg.lost_fix_adopt or few:
                     return "refused", f"{what} at {where} while lost: kept to be confirmed"
                 self.ekf.relocalise_position(z, cov)
                 self._adopted_k = self._k

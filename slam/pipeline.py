@@ -458,7 +458,11 @@ def run(
             fix = None
             if command.position_fix is not None and cfg.localisation.door_fix:
                 fix = command.position_fix
-                kind, text = localizer.position_fix(*fix, confirm=command.position_fix_confirm)
+                kind, text = localizer.position_fix(
+                    *fix,
+                    confirm=command.position_fix_confirm,
+                    echoes=command.position_fix_echoes or None,
+                )
                 door_fixes[kind] += 1
                 logger.event(f"t={frame.t:.2f} s: {text}")
                 est.pose_f0, est.cov_f0 = localizer.ekf.pose, localizer.ekf.cov

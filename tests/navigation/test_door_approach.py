@@ -442,6 +442,37 @@ def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
     assert found[2] and found[2][0]
 
 
+def test_a_window_of_few_echoes_does_not_move_the_rings_on(advrob, robot):
+    """With ``lost_fix_rings``, a lost fix's window of fewer than 40 echoes (the open room) is
+    no try and leaves the next centre where it was; one that can tell moves it on."""
+    faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
+    cfg = NavigationConfig(lost_fix_rings=2)
+    nav = Navigator(
+        [], robot, PostureConfig(), cfg, advrob.bounds, 0.05, sonar=SONAR, scene_faces=faces
+    )
+    goal = geo.compose(advrob.f0_pose, advrob.scene.goal("ghost_default").as_array())
+    pose = geo.compose(goal, np.array([-0.6, 0.3, -0.4]))
+    frames = np.repeat(pose[None], 30, axis=0)
+    sonar = SonarModel(SONAR, advrob.sonar)
+    mounts = np.ascontiguousarray(np.column_stack([robot.sonar_xy, robot.sonar_yaw]))
+    ranges = np.repeat(sonar.exact_mounted(mounts, pose)[None], 30, axis=0)
+    assert np.isfinite(ranges).sum() >= 40
+    few = np.full_like(ranges, np.inf)
+    few[:3, :] = ranges[:3, :]  # 3 readings' echoes
+    assert 0 < np.isfinite(few).sum() < 40
+    assert nav._lost_fix(pose, frames, few) is None
+    assert (nav._lost_centre, nav._lost_tries) == (0, 0)
+    # 25 cm off, standing still: the centre's search finds it, and the next is the centre.
+    off = pose + np.array([0.25, 0.0, 0.0])
+    assert nav._lost_fix(off, frames, ranges) is not None
+    assert (nav._lost_centre, nav._lost_tries) == (0, 1)
+    # 1.3 m off the other way along the partition: the centre's search does not reach it,
+    # and the ring moves on.
+    far = pose + np.array([0.0, -1.3, 0.0])
+    nav._lost_fix(far, frames, ranges)
+    assert nav._lost_centre == 1 and nav._lost_tries == 2
+
+
 def test_an_uncertain_estimate_is_located_against_the_scene_wherever_it_has_faces(advrob, robot):
     """Away from any goal or door, an estimate 8 cm and 2 deg off whose position std (6 cm)
     exceeds ``scene_fix_sigma_m`` is located against the scene's faces around it (the plant

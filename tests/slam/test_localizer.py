@@ -287,6 +287,16 @@ def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
         # The scene check's "found" ends the loss, but not while a taken fix waits: a wrong
         # one may explain every echo for a while.
         assert loc.declare_found() != adopt and loc.lost == adopt
+    # A fix from a window of few echoes is kept, not taken.
+    few = Localizer(robot, LocalizerConfig(lost_fix_adopt=True), start_f0=start)
+    few.lost = True
+    n = few.cfg.lost_fix_adopt_min_echoes
+    assert "kept to be confirmed" in few.position_fix(fix, R, confirm=True, echoes=n - 1)[1]
+    np.testing.assert_allclose(few.ekf.pose, start)
+    enough = Localizer(robot, LocalizerConfig(lost_fix_adopt=True), start_f0=start)
+    enough.lost = True
+    assert "taken" in enough.position_fix(fix, R, confirm=True, echoes=n)[1]
+    np.testing.assert_allclose(enough.ekf.pose, fix)
     still = np.zeros(2)
     for _ in range(loc.cfg.lost_confirm_readings + 1):
         loc.step(still, np.full(robot.n_sonars, np.inf))
