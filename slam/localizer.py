@@ -220,7 +220,9 @@ class LocalizerConfig(StrictModel):
     lost_confirm_move_deg: float = Field(5.0, ge=0, description="... or turned this")
     lost_fix_adopt: bool = Field(
         False,
-        description="while lost, a place fix kept to be confirmed also becomes the estimate "
+        description="while lost by the scene check (the echoes are not where the estimate "
+        "puts them; a divergence of the lines alone often comes with a right estimate), a "
+        "place fix kept to be confirmed also becomes the estimate "
         "(the loss goes on, and only the confirmation, not the scene check, ends it): the "
         "next fix is then searched around it, not around the lost estimate, which drives on "
         "with its error (kidnapped consistent-profile seed 18: a first fix 2 cm off, the next "
@@ -659,7 +661,7 @@ class Localizer:
             tol = (self.cfg.lost_confirm_m, self.cfg.lost_confirm_deg)
             if prev is None or not self._fixes_agree(prev, z, *tol, self.cfg.lost_confirm_readings):
                 few = echoes is not None and echoes < self.cfg.lost_fix_adopt_min_echoes
-                if not self.cfg.lost_fix_adopt or few:
+                if not self.cfg.lost_fix_adopt or few or not self._lost_by_scene:
                     return "refused", f"{what} at {where} while lost: kept to be confirmed"
                 self.ekf.relocalise_position(z, cov)
                 self._adopted_k = self._k

@@ -268,16 +268,16 @@ def test_a_lost_filter_takes_a_place_fix_only_when_a_second_one_agrees(robot):
 
 
 def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
-    """With ``lost_fix_adopt`` a lost filter's kept fix becomes its estimate at once (the next
-    fix is then searched around it) and the loss goes on, whatever the scene check says,
-    until a second one confirms it, with which it is fused; without, the estimate stays where
-    it was."""
+    """With ``lost_fix_adopt`` the kept fix of a filter the scene check declared lost becomes
+    its estimate at once (the next fix is then searched around it) and the loss goes on,
+    whatever the scene check says, until a second one confirms it, with which it is fused;
+    without, or lost by its lines alone, the estimate stays where it was."""
     start = np.array([4.3, 1.2, -math.pi / 2])
     R = np.diag([0.08**2, 0.08**2, math.radians(4.0) ** 2])
     fix = start + np.array([0.4, -0.3, math.radians(20.0)])
     for adopt in (False, True):
         loc = Localizer(robot, LocalizerConfig(lost_fix_adopt=adopt), start_f0=start)
-        loc.lost = True
+        loc.declare_lost()
         kind, text = loc.position_fix(fix, R, confirm=True)
         assert kind == "refused" and loc.lost
         assert ("taken, to be confirmed" in text) == adopt
@@ -289,19 +289,24 @@ def test_a_lost_filter_can_take_its_kept_fix_meanwhile(robot):
         assert loc.declare_found() != adopt and loc.lost == adopt
     # A fix from a window of few echoes is kept, not taken.
     few = Localizer(robot, LocalizerConfig(lost_fix_adopt=True), start_f0=start)
-    few.lost = True
+    few.declare_lost()
     n = few.cfg.lost_fix_adopt_min_echoes
     assert "kept to be confirmed" in few.position_fix(fix, R, confirm=True, echoes=n - 1)[1]
     np.testing.assert_allclose(few.ekf.pose, start)
     enough = Localizer(robot, LocalizerConfig(lost_fix_adopt=True), start_f0=start)
-    enough.lost = True
+    enough.declare_lost()
     assert "taken" in enough.position_fix(fix, R, confirm=True, echoes=n)[1]
     np.testing.assert_allclose(enough.ekf.pose, fix)
+    # Lost by its lines alone (the divergence test), the estimate keeps its own pose.
+    lines = Localizer(robot, LocalizerConfig(lost_fix_adopt=True), start_f0=start)
+    lines.lost = True
+    assert "kept to be confirmed" in lines.position_fix(fix, R, confirm=True)[1]
+    np.testing.assert_allclose(lines.ekf.pose, start)
     still = np.zeros(2)
     for _ in range(loc.cfg.lost_confirm_readings + 1):
         loc.step(still, np.full(robot.n_sonars, np.inf))
     assert loc.declare_found() and not loc.lost  # it waited too long: found again
-    loc.lost = True
+    loc.declare_lost()
     assert "taken" in loc.position_fix(fix, R, confirm=True)[1]  # the old one too old
     # Driven 8 cm straight on, the estimate (the kept fix, carried by the odometry) and the
     # next fix, 2 cm beside that, agree: the two are fused, half-way, and the loss ends.
