@@ -259,7 +259,8 @@ class NavCommand:
     # The fix comes from a place fix (``place_fix_m``): a second one must confirm it before
     # it may re-localise the estimate.
     position_fix_confirm: bool = False
-    # The echoes of a lost fix's window (``_lost_fix``; 0 for other fixes).
+    # The echoes of a place or lost fix's window (``_place_fix``, ``_lost_fix``; 0 for the
+    # door passes' own fixes).
     position_fix_echoes: int = 0
     # The scene check's verdict (``scene_check_explained``): ("lost" or "found", text).
     scene_check: tuple[str, str] | None = None
@@ -440,7 +441,7 @@ class Navigator:
         self._lost = False
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
         self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
-        self._lost_fix_echoes = 0  # the echoes of this period's lost fix's window
+        self._fix_echoes = 0  # the echoes of this period's place or lost fix's window
         self._lost_centres = _ring_points(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._stuck_fix = False
@@ -582,7 +583,7 @@ class Navigator:
         ``pose`` is the estimate)."""
         self._k += 1
         self._odom = odom_pose
-        self._lost_fix_echoes = 0
+        self._fix_echoes = 0
         self._est = est = pose if estimate is None else estimate
         lost = lost and pose_cov is not None
         if lost and not self._lost:
@@ -612,7 +613,7 @@ class Navigator:
                         cmd.position_fix = self._lost_fix(est, *window)
                         cmd.position_fix_confirm = cmd.position_fix is not None
                 if cmd.position_fix is not None:
-                    cmd.position_fix_echoes = self._lost_fix_echoes
+                    cmd.position_fix_echoes = self._fix_echoes
                 return cmd
             self._start(t, pose, ranges, events)
         return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events, scene_check=verdict)
@@ -784,6 +785,7 @@ class Navigator:
         if window is None:
             return None
         frames, ranges_k = window
+        self._fix_echoes = int(np.isfinite(ranges_k).sum())
         if self._lost_fixes():
             return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
@@ -885,7 +887,7 @@ class Navigator:
         # windows at 35 deg: 196 right, 3 wrong; within 5 %: 198 right, 6 wrong). Within 5 %,
         # two wrong ones 9-10 cm / 9-11 deg off agreed on EKF-driven seed 12 and re-localised
         # it beside the right door's leaf, which it then pushed into.
-        self._lost_fix_echoes = int(np.isfinite(ranges).sum())
+        self._fix_echoes = int(np.isfinite(ranges).sum())
         fix = pose_fix(
             model, centre, frames, ranges, centre, half, 1.5, PLACE_FIX_SIGMA,
             minima=8, stride=6, min_echoes=LOST_FIX_MIN_ECHOES, ambiguity=0.2,
