@@ -441,7 +441,7 @@ class Navigator:
         self._lost = False
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
         self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
-        self._fix_echoes = 0  # the echoes of this period's place or lost fix's window
+        self._fix_echoes = 0  # the echoes of this period's fix window (``_place_window``)
         self._lost_centres = _ring_points(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._stuck_fix = False
@@ -785,7 +785,6 @@ class Navigator:
         if window is None:
             return None
         frames, ranges_k = window
-        self._fix_echoes = int(np.isfinite(ranges_k).sum())
         if self._lost_fixes():
             return self._lost_fix(pose, frames, ranges_k)
         sd = math.sqrt(np.linalg.eigvalsh(self._pose_cov[:2, :2])[-1])
@@ -836,9 +835,9 @@ class Navigator:
         self._place_wait -= 1
         if self._place_wait > 0 or len(self._place_hist) < self._place_hist.maxlen:
             return None
-        return np.array([h[0] for h in self._place_hist]), np.array(
-            [h[1] for h in self._place_hist]
-        )
+        ranges_k = np.array([h[1] for h in self._place_hist])
+        self._fix_echoes = int(np.isfinite(ranges_k).sum())
+        return np.array([h[0] for h in self._place_hist]), ranges_k
 
     def _lost_fixes(self) -> bool:
         """Whether a lost estimate is to be located wherever the scene has faces."""
@@ -887,7 +886,6 @@ class Navigator:
         # windows at 35 deg: 196 right, 3 wrong; within 5 %: 198 right, 6 wrong). Within 5 %,
         # two wrong ones 9-10 cm / 9-11 deg off agreed on EKF-driven seed 12 and re-localised
         # it beside the right door's leaf, which it then pushed into.
-        self._fix_echoes = int(np.isfinite(ranges).sum())
         fix = pose_fix(
             model, centre, frames, ranges, centre, half, 1.5, PLACE_FIX_SIGMA,
             minima=8, stride=6, min_echoes=LOST_FIX_MIN_ECHOES, ambiguity=0.2,

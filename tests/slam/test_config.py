@@ -33,6 +33,15 @@ def test_unknown_nested_keys_are_named(tmp_path):
         load_config(path)
 
 
+def test_lost_fix_rings_without_taking_the_fixes_are_refused(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("navigation:\n  lost_fix_rings: 2\n")
+    with pytest.raises(ConfigError, match=r"lost_fix_rings needs localisation.lost_fix_adopt"):
+        load_config(path)
+    path.write_text(path.read_text() + "localisation:\n  lost_fix_adopt: true\n")
+    assert load_config(path).navigation.lost_fix_rings == 2
+
+
 @pytest.mark.parametrize("path", sorted(CONFIGS.rglob("*.yaml")), ids=lambda p: p.stem)
 def test_the_shipped_configs_load(path):
     cfg = load_config(path)
