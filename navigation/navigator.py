@@ -61,6 +61,17 @@ def _ring_points(rings: int, spacing: float) -> np.ndarray:
     return np.array(pts)
 
 
+def _lost_centres(rings: int, spacing: float) -> np.ndarray:
+    """The lost searches' centres in turn, as offsets from the estimate: the estimate itself
+    every other time, the ring points (``_ring_points``) in between. Gone round the rings
+    alone, 1 try in 19 (2 rings) was around the estimate, and a robot lost 22 cm off stood
+    at its goal until the tries were spent on ring points (consistent-profile tour seed 22)."""
+    ring = _ring_points(rings, spacing)[1:]
+    out = np.zeros((2 * len(ring) or 1, 2))
+    out[1::2] = ring
+    return out
+
+
 class NavigationConfig(StrictModel):
     """How the navigator avoids obstacles, gets unstuck and passes doors."""
 
@@ -171,17 +182,21 @@ class NavigationConfig(StrictModel):
         "seed 5; seeds 5, 6 and 19 never recovered with 25)",
     )
     lost_fix_tries: int = Field(
-        20, ge=0, description="... at most this many times each time the localiser gets lost"
+        20,
+        ge=0,
+        description="... at most this many times around the estimate each time the localiser "
+        "gets lost (with lost_fix_rings, each followed by one around a ring point)",
     )
     lost_fix_rings: int = Field(
         0,
         ge=0,
-        description="... centred in turn, one window each, on the estimate and on this many "
-        "rings of points around it (ring i: 6 i points at i lost_fix_ring_m), back to the "
-        "estimate after a fix: the scene check may say lost only when the estimate is beyond "
-        "the search (kidnapped consistent-profile seed 14: 1.4 m off, 14 s later), where the "
-        "scene often has no faces either. Needs localisation.lost_fix_adopt (else the fix that "
-        "would confirm one found off the estimate is searched around the estimate again)",
+        description="... centred in turn, one window each, on the estimate and, every other "
+        "window, on the next point of this many rings around it (ring i: 6 i points at i "
+        "lost_fix_ring_m), back to the first point after a fix: the scene check may say lost "
+        "only when the estimate is beyond the search (kidnapped consistent-profile seed 14: "
+        "1.4 m off, 14 s later), where the scene often has no faces either. Needs "
+        "localisation.lost_fix_adopt (else the fix that would confirm one found off the "
+        "estimate is searched around the estimate again)",
     )
     lost_fix_ring_m: float = Field(1.0, gt=0, description="... the rings' spacing")
     scene_check_explained: float = Field(
@@ -442,7 +457,7 @@ class Navigator:
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
         self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
         self._fix_echoes = 0  # the echoes of this period's fix window (``_place_window``)
-        self._lost_centres = _ring_points(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
+        self._lost_centres = _lost_centres(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
         self._place_k = -1  # the period the place fixes' window last took a reading
         self._stuck_fix = False
         self._scene_faces = None if scene_faces is None else np.asarray(scene_faces, float)
@@ -846,15 +861,16 @@ class Navigator:
             and self._scene_faces is not None
             and self.cfg.lost_fix_search_m > 0
             and self.cfg.door_approach_fix
-            and self._lost_tries < self.cfg.lost_fix_tries
+            and self._lost_tries < self.cfg.lost_fix_tries * (2 if self.cfg.lost_fix_rings else 1)
         )
 
     def _lost_fix(self, pose: np.ndarray, frames: np.ndarray, ranges: np.ndarray):
         """A place fix for a lost estimate: the readings against the scene's faces within
         ``door_model_radius_m`` of the search's centre, searched within ``lost_fix_search_m``
         and ``lost_fix_search_deg`` (a lost filter's covariance says nothing of its error);
-        the centre is the estimate, or with ``lost_fix_rings`` the next of the points around
-        it that has faces in reach; the next try a window later."""
+        the centre is the estimate, or with ``lost_fix_rings`` the estimate and the points
+        around it in turn (``_lost_centres``), the next that has faces in reach; the next try
+        a window later."""
         cfg = self.cfg
         self._place_wait = self._place_hist.maxlen
         if len(self._lost_centres) > 1 and np.isfinite(ranges).sum() < LOST_FIX_MIN_ECHOES:

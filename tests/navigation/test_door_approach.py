@@ -10,7 +10,13 @@ import pytest
 
 from navigation.behaviours import DoorPass
 from navigation.doorfix import DoorModel
-from navigation.navigator import NavigationConfig, Navigator, Task, _ring_points
+from navigation.navigator import (
+    NavigationConfig,
+    Navigator,
+    Task,
+    _lost_centres,
+    _ring_points,
+)
 from navigation.posture import PostureConfig
 from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
@@ -419,9 +425,30 @@ def test_ring_points_cover_the_plane_nearest_first():
     assert nearest.max() <= 0.75
 
 
+def test_lost_searches_go_round_the_rings_every_other_window(advrob, robot):
+    """With rings, every other lost search is centred on the estimate, the others on the ring
+    points in turn, and the tries around the estimate stay ``lost_fix_tries``."""
+    centres = _lost_centres(2, 1.0)
+    assert len(centres) == 2 * 18 and np.all(centres[0::2] == 0.0)
+    np.testing.assert_array_equal(centres[1::2], _ring_points(2, 1.0)[1:])
+    np.testing.assert_array_equal(_lost_centres(0, 1.0), np.zeros((1, 2)))
+    faces = advrob.faces_near(np.zeros(2), math.inf, np.zeros(3))
+    for rings, tries in ((0, 3), (2, 6)):
+        cfg = NavigationConfig(lost_fix_rings=rings, lost_fix_tries=3)
+        nav = Navigator(
+            [], robot, PostureConfig(), cfg, advrob.bounds, 0.05, sonar=SONAR, scene_faces=faces
+        )
+        nav._lost = True
+        nav._lost_tries = tries - 1
+        assert nav._lost_fixes()
+        nav._lost_tries = tries
+        assert not nav._lost_fixes()
+
+
 def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
     """A lost estimate 1.2 m and 15 deg off, beyond the 0.75 m of the search: with
-    ``lost_fix_rings`` the windows are searched around points about it in turn, and the
+    ``lost_fix_rings`` the windows are searched around it and, every other one, around the
+    points about it in turn, and the
     first fix is the true pose, within 3 cm and 1.5 deg; searched around the estimate only,
     no window gives it."""
     off = np.array([1.2, 0.0, math.radians(15.0)])
@@ -430,7 +457,7 @@ def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
         cfg = NavigationConfig(lost_fix_rings=rings)
         fixes = [
             (c.position_fix[0], t)
-            for c, t in _creep(advrob, robot, off, True, 7 * 30 + 5, cfg=cfg)
+            for c, t in _creep(advrob, robot, off, True, 9 * 30 + 5, cfg=cfg)
             if c.position_fix is not None
         ]
         found[rings] = [
