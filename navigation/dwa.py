@@ -44,7 +44,7 @@ class DWAConfig(StrictModel):
     inflate_m: float = Field(0.22, ge=0, description="echo growth for the navigation function")
     navfn_cell_m: float = Field(0.1, gt=0)
     navfn_free_robot: bool = Field(
-        True,
+        False,
         description="treat the robot's own cells as free in the navigation function (false: "
         "inside an echo smear the field then leads out instead of making them a pit; "
         "README, 'Reliability')",

@@ -100,7 +100,7 @@ class NavigationConfig(StrictModel):
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
     stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
     stuck_place_fix: bool = Field(
-        False,
+        True,
         description="after an escape, try the next place fix window whatever the estimate's "
         "std (place_fix_sigma_m): an estimate 10 cm off with a std of 7.5 cm kept the robot "
         "from a goal beside a plant",
@@ -188,7 +188,7 @@ class NavigationConfig(StrictModel):
         "gets lost (with lost_fix_rings, each followed by one around a ring point)",
     )
     lost_fix_rings: int = Field(
-        0,
+        2,
         ge=0,
         description="... centred in turn, one window each, on the estimate and, every other "
         "window, on the next point of this many rings around it (ring i: 6 i points at i "

@@ -9,7 +9,8 @@ ATE (``--align none`` by default: F0 is observable) and RPE over a distance and 
 translation and yaw separately (``slam.evaluation``), plus what the run's ``metrics.json``
 says (goals, collisions, F0 error, NEES, map quality). Written to ``--out`` (default
 ``evaluations/<timestamp>``): ``results.csv`` and ``results.json`` (one row per run and
-estimate), ``report.md`` (medians and ranges, the NEES consistency band) and PNG figures
+estimate), ``report.md`` (medians and ranges, the error per 20 s since F0, the NEES
+consistency band) and PNG figures
 (trajectories over the scene, errors with the EKF's 3-sigma bounds, the map beside the scene,
 the ATE over runs). A sweep's seeds come from ``numpy.random.SeedSequence(root).spawn(n)``;
 each run's folder (``runs/seed_NNN``) records its own in ``config.yaml``.

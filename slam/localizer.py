@@ -61,19 +61,18 @@ class LocalizerConfig(StrictModel):
     )
     # The default drive's slip is 0.5 cm/sqrt(m) per wheel, 2.5e-5 m^2/m: with the calibration
     # below, that is all dead reckoning's error (3 s drives: mean NEES 2.8 with 2.5e-5, 1.4
-    # with 5e-5; tests/slam/test_odometry.py). The filter takes twice that: of 2.5e-5, 4e-5 and
-    # 1e-4 (tour, 20 seeds, before the calibration), 4e-5 gave the lowest median ATE and F0
-    # error, and 5e-5 then kept them and brought the runs' mean NEES from 4.76 to 4.15. Now
-    # 2.5e-5 puts the EKF-driven tour's NEES inside the band on seeds 0-19 (3.12 against
-    # 1.93) but costs the kidnapped runs goals (165 against 179 of 180), so the margin stays;
-    # configs/consistent.yaml has 2.5e-5 (README, "Localisation").
+    # with 5e-5; tests/slam/test_odometry.py), and the filter takes just that. Until the
+    # thirteenth session it took twice that, a margin the kidnapped runs needed (2.5e-5 alone:
+    # 165 of 180 goals against 179); with the lost fixes taken meanwhile and searched around
+    # rings (lost_fix_adopt, navigation.lost_fix_rings) they need it no more, and the tour's
+    # mean NEES is inside the band (README, "Localisation"; configs/cautious.yaml has 5e-5).
     # The radius and track factors are the built-in simulator's default drive calibrated by
     # ``python -m slam.calibrate`` (seed 0, 30 runs of each kind; the drive's true factors are
     # 1.001, 0.999 and 1.005). A run on CoppeliaSim takes the nominal 1.0 unless its
     # configuration gives its own (``slam.config.load_config``).
     odometry: OdometryConfig = OdometryConfig(
-        k_r_m=5e-5,
-        k_l_m=5e-5,
+        k_r_m=2.5e-5,
+        k_l_m=2.5e-5,
         radius_scale_left=1.000501,
         radius_scale_right=0.998391,
         track_scale=1.004826,
@@ -116,13 +115,13 @@ class LocalizerConfig(StrictModel):
         description="... and this length (short lines are furniture, easily mistaken for walls)",
     )
     update_min_new_points: int = Field(
-        0,
+        1,
         ge=0,
-        description="... and this many returns taken since the last extraction (0, the "
-        "default: none): a line of old returns only was fused before, and fused again it "
-        "counts their error twice (with the drive's own odometry noise, tour seed 34, beside "
-        "a grown wall, fused one line of the same 104 returns three times and ended 5.7 deg "
-        "off with a sigma of 0.5 deg); 1 in configs/consistent.yaml",
+        description="... and this many returns taken since the last extraction (0: none): a "
+        "line of old returns only was fused before, and fused again it counts their error "
+        "twice (with the drive's own odometry noise, tour seed 34, beside a grown wall, fused "
+        "one line of the same 104 returns three times and ended 5.7 deg off with a sigma of "
+        "0.5 deg)",
     )
     update_reach_margin_m: float | None = Field(
         0.6,
@@ -219,7 +218,7 @@ class LocalizerConfig(StrictModel):
     )
     lost_confirm_move_deg: float = Field(5.0, ge=0, description="... or turned this")
     lost_fix_adopt: bool = Field(
-        False,
+        True,
         description="while lost by the scene check (the echoes are not where the estimate "
         "puts them; a divergence of the lines alone often comes with a right estimate), a "
         "place fix kept to be confirmed also becomes the estimate "

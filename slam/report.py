@@ -178,6 +178,42 @@ def _num(v) -> float:
     return float(v) if isinstance(v, int | float) else math.nan
 
 
+def error_over_time(runs: list[dict], window_s: float = 20.0) -> dict[str, np.ndarray]:
+    """Where in a run the error lies: per estimate, an array (runs, windows) of each run's
+    RMS position error over consecutive ``window_s`` windows from the first step where every
+    estimate exists (F0 known; NaN where a run has no step in a window). Key ``"start_s"``:
+    the windows' starts, since that step."""
+    if window_s <= 0:
+        raise ValueError("window_s must be positive")
+    per: dict[str, list[np.ndarray]] = {name: [] for name in ESTIMATES}
+    n_win = 0
+    binned = []
+    for run in runs:
+        present = [n for n in ESTIMATES if np.isfinite(run[n]).any()]
+        if not present:
+            continue
+        common = np.all([np.all(np.isfinite(run[n]), axis=1) for n in present], axis=0)
+        if not common.any():
+            continue
+        t = run["t"][common]
+        k = np.floor((t - t[0]) / window_s).astype(int)
+        n_win = max(n_win, int(k[-1]) + 1)
+        binned.append((run, present, common, k))
+    for run, present, common, k in binned:
+        for name in ESTIMATES:
+            row = np.full(n_win, np.nan)
+            if name in present:
+                d = run[name][common, :2] - run["truth"][common, :2]
+                sq = np.bincount(k, weights=np.einsum("ij,ij->i", d, d), minlength=n_win)
+                n = np.bincount(k, minlength=n_win)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    row = np.where(n > 0, np.sqrt(sq / n), np.nan)
+            per[name].append(row)
+    out = {name: np.array(v) for name, v in per.items() if v and np.isfinite(v).any()}
+    out["start_s"] = window_s * np.arange(n_win)
+    return out
+
+
 def summary_table(rows: list[dict], keys: list[tuple[str, str, str]]) -> str:
     """Markdown: one line per estimate, ``median (min-max)`` of each key."""
     lines = []
@@ -246,6 +282,30 @@ def report_markdown(
             "cost: a sonar filter learns less from an echo than the whole pose) — has an ATE "
             f"RMSE of {np.nanmedian(oracle):.3f} m ({np.nanmin(oracle):.3f}–"
             f"{np.nanmax(oracle):.3f}).",
+            "",
+        ]
+    window = 20.0
+    profile = error_over_time(runs, window)
+    names = [n for n in ESTIMATES if n in profile]
+    if names:
+        table = []
+        for j, start in enumerate(profile["start_s"]):
+            cells = []
+            for name in names:
+                v = profile[name][:, j]
+                v = v[np.isfinite(v)]
+                cells.append(f"{np.median(v):.3f} ({v.max():.3f})" if len(v) else "–")
+            n = int(np.isfinite(profile[names[0]][:, j]).sum())
+            table.append([f"{start:.0f}–{start + window:.0f}", n, *cells])
+        header = ["since F0 [s]", "runs", *(f"{LABELS[n]} [m]" for n in names)]
+        out += [
+            "## Error over time",
+            "",
+            f"Each run's RMS position error over {window:.0f} s windows from the first step with "
+            "every "
+            "estimate (F0 known): median (worst) over the runs.",
+            "",
+            markdown_table(header, table),
             "",
         ]
     out += [

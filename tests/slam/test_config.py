@@ -35,20 +35,22 @@ def test_unknown_nested_keys_are_named(tmp_path):
 
 def test_lost_fix_rings_without_taking_the_fixes_are_refused(tmp_path):
     path = tmp_path / "c.yaml"
-    path.write_text("navigation:\n  lost_fix_rings: 2\n")
+    path.write_text("localisation:\n  lost_fix_adopt: false\n")
     with pytest.raises(ConfigError, match=r"lost_fix_rings needs localisation.lost_fix_adopt"):
         load_config(path)
-    path.write_text(path.read_text() + "localisation:\n  lost_fix_adopt: true\n")
-    assert load_config(path).navigation.lost_fix_rings == 2
+    path.write_text(path.read_text() + "navigation:\n  lost_fix_rings: 0\n")
+    assert load_config(path).navigation.lost_fix_rings == 0
+    assert load_config(None).navigation.lost_fix_rings == 2  # the default takes them
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.rglob("*.yaml")), ids=lambda p: p.stem)
 def test_the_shipped_configs_load(path):
     cfg = load_config(path)
-    if path.stem == "consistent":
-        odo = cfg.localisation.odometry
-        assert odo.k_r_m == odo.k_l_m == 2.5e-5 and cfg.localisation.update_min_new_points == 1
-        assert not cfg.navigation.dwa.navfn_free_robot and cfg.navigation.stuck_place_fix
+    if path.stem == "cautious":  # the default before: each of its changes undone
+        loc, nav = cfg.localisation, cfg.navigation
+        assert loc.odometry.k_r_m == loc.odometry.k_l_m == 5e-5
+        assert loc.update_min_new_points == 0 and not loc.lost_fix_adopt
+        assert nav.dwa.navfn_free_robot and not nav.stuck_place_fix and nav.lost_fix_rings == 0
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 

@@ -47,6 +47,7 @@ def test_a_sweep_writes_runs_tables_report_and_figures(sweep):
         assert float(r["ate_rmse_m"]) == pytest.approx(own, abs=1e-4)
     report = (sweep / "report.md").read_text()
     assert "## Trajectory error" in report and "two-sided 95 % band" in report
+    assert "## Error over time" in report
     for png in ("trajectories.png", "errors.png", "ate.png"):
         assert (sweep / png).read_bytes().startswith(b"\x89PNG"), png
     assert json.loads((sweep / "results.json").read_text())[0]["alignment"] == "none"
@@ -242,3 +243,30 @@ def test_runs_that_never_found_f0_are_evaluated_without_a_traceback(tmp_path):
     for png in ("trajectories.png", "errors.png"):
         assert (out / png).read_bytes().startswith(b"\x89PNG"), png
     assert not (out / "ate.png").exists()
+
+
+def test_the_error_over_time_is_each_runs_rms_per_window_since_f0():
+    from slam.report import error_over_time
+
+    def run(n, ekf_err):
+        t = 0.05 * np.arange(n)
+        truth = np.zeros((n, 3))
+        est = {name: np.full((n, 3), np.nan) for name in ("odometry", "ekf", "graph")}
+        known = t >= 10.0  # F0 found at 10 s; no pose graph in this run
+        est["ekf"][known] = 0.0
+        est["ekf"][known, 0] = ekf_err(t[known])
+        est["odometry"][known] = 0.0
+        est["odometry"][known, 1] = 0.2
+        return {"t": t, "truth": truth, **est}
+
+    long = run(1200, lambda t: np.where(t < 30.0, 0.1, 0.3))  # 60 s: windows from 10 s
+    short = run(500, lambda t: np.full_like(t, 0.5))  # 25 s
+    p = error_over_time([long, short], 20.0)
+    assert set(p) == {"start_s", "odometry", "ekf"}
+    np.testing.assert_allclose(p["start_s"], [0.0, 20.0, 40.0])
+    np.testing.assert_allclose(p["ekf"][0], [0.1, 0.3, 0.3])
+    np.testing.assert_allclose(p["ekf"][1, 0], 0.5)
+    assert np.isnan(p["ekf"][1, 1:]).all()
+    np.testing.assert_allclose(p["odometry"][0], 0.2)
+    with pytest.raises(ValueError):
+        error_over_time([long], 0.0)

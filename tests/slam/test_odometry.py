@@ -146,7 +146,8 @@ def test_the_noise_model_fits_the_default_drive(empty_room, robot):
     """On the default run's drive (slip 0.5 cm/sqrt(m) per wheel, the calibrated systematic
     errors), 3 s of dead reckoning: with k = 0.005^2 the covariance is consistent (mean NEES
     of 150 drives inside the two-sided 95 % band of chi-square(3)), with half that it is
-    overconfident, and the localiser's default, twice it, is cautious (below the band)."""
+    overconfident, and twice it (the localiser's default until the thirteenth session,
+    configs/cautious.yaml) is cautious (below the band); the default takes k = 0.005^2."""
     from scipy.stats import chi2
 
     from slam.config import RunConfig
@@ -162,4 +163,5 @@ def test_the_noise_model_fits_the_default_drive(empty_room, robot):
 
     assert lo < _mean_nees(robot, with_k(slip), drives) < hi
     assert _mean_nees(robot, with_k(slip / 2), drives) > hi
-    assert _mean_nees(robot, odo, drives) < lo
+    assert _mean_nees(robot, with_k(2 * slip), drives) < lo
+    assert odo.k_r_m == odo.k_l_m == slip
