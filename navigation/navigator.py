@@ -63,7 +63,7 @@ def _ring_points(rings: int, spacing: float) -> np.ndarray:
 
 def _lost_centres(rings: int, spacing: float) -> np.ndarray:
     """The lost searches' centres in turn, as offsets from the estimate: the estimate itself
-    every other time, the ring points (``_ring_points``) in between. Gone round the rings
+    every other time, the ring points (``_ring_points``) in between. Going round the rings
     alone, 1 try in 19 (2 rings) was around the estimate, and a robot lost 22 cm off stood
     at its goal until the tries were spent on ring points (consistent-profile tour seed 22)."""
     ring = _ring_points(rings, spacing)[1:]

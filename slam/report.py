@@ -301,9 +301,8 @@ def report_markdown(
         out += [
             "## Error over time",
             "",
-            f"Each run's RMS position error over {window:.0f} s windows from the first step with "
-            "every "
-            "estimate (F0 known): median (worst) over the runs.",
+            f"Each run's RMS position error over {window:.0f} s windows from the first step "
+            "with every estimate (F0 known): median (worst) over the runs.",
             "",
             markdown_table(header, table),
             "",

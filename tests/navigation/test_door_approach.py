@@ -10,13 +10,7 @@ import pytest
 
 from navigation.behaviours import DoorPass
 from navigation.doorfix import DoorModel
-from navigation.navigator import (
-    NavigationConfig,
-    Navigator,
-    Task,
-    _lost_centres,
-    _ring_points,
-)
+from navigation.navigator import NavigationConfig, Navigator, Task, _lost_centres, _ring_points
 from navigation.posture import PostureConfig
 from sim import geometry as geo
 from sim.sonar import SonarConfig, SonarModel
@@ -448,9 +442,8 @@ def test_lost_searches_go_round_the_rings_every_other_window(advrob, robot):
 def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
     """A lost estimate 1.2 m and 15 deg off, beyond the 0.75 m of the search: with
     ``lost_fix_rings`` the windows are searched around it and, every other one, around the
-    points about it in turn, and the
-    first fix is the true pose, within 3 cm and 1.5 deg; searched around the estimate only,
-    no window gives it."""
+    points about it in turn, and the first fix is the true pose, within 3 cm and 1.5 deg;
+    searched around the estimate only, no window gives it."""
     off = np.array([1.2, 0.0, math.radians(15.0)])
     found = {}
     for rings in (0, 2):
