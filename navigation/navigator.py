@@ -174,12 +174,14 @@ class NavigationConfig(StrictModel):
         "this far either way (0: off; needs the scene's faces)",
     )
     lost_fix_search_deg: float = Field(
-        35.0,
+        50.0,
         gt=0,
         le=60,
         description="... and this in heading (a pose found within 3 deg of the edge is "
         "refused: after a 20 deg kidnapping the estimate was 22-25 deg off on EKF-driven "
-        "seed 5; seeds 5, 6 and 19 never recovered with 25)",
+        "seed 5; seeds 5, 6 and 19 never recovered with 25; a slip burst in the open room "
+        "turns the heading by up to 35-40 deg: with 50 and 3 rings the slip bursts reach 152 "
+        "of 180 goals, with 35 and 2 rings 106)",
     )
     lost_fix_tries: int = Field(
         20,
@@ -188,7 +190,7 @@ class NavigationConfig(StrictModel):
         "gets lost (with lost_fix_rings, each followed by one around a ring point)",
     )
     lost_fix_rings: int = Field(
-        2,
+        3,
         ge=0,
         description="... centred in turn, one window each, on the estimate and, every other "
         "window, on the next point of this many rings around it (ring i: 6 i points at i "

@@ -442,12 +442,14 @@ def test_lost_searches_go_round_the_rings_every_other_window(advrob, robot):
 def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
     """A lost estimate 1.2 m and 15 deg off, beyond the 0.75 m of the search: with
     ``lost_fix_rings`` the windows are searched around it and, every other one, around the
-    points about it in turn, and the first fix is the true pose, within 3 cm and 1.5 deg;
-    searched around the estimate only, no window gives it."""
+    points about it in turn, and (searched within 35 deg) the first fix is the true pose,
+    within 3 cm and 1.5 deg; searched around the estimate only, no window gives it. With the
+    default's 3 rings and 50 deg a wrong fix comes first here (the wider search finds more
+    poses that explain a window), then the true pose."""
     off = np.array([1.2, 0.0, math.radians(15.0)])
     found = {}
-    for rings in (0, 2):
-        cfg = NavigationConfig(lost_fix_rings=rings)
+    for rings, deg in ((0, 35.0), (2, 35.0), (3, 50.0)):
+        cfg = NavigationConfig(lost_fix_rings=rings, lost_fix_search_deg=deg)
         fixes = [
             (c.position_fix[0], t)
             for c, t in _creep(advrob, robot, off, True, 9 * 30 + 5, cfg=cfg)
@@ -460,6 +462,7 @@ def test_a_lost_estimate_beyond_the_search_is_found_around_it(advrob, robot):
         ]
     assert not any(found[0])
     assert found[2] and found[2][0]
+    assert any(found[3])
 
 
 def test_a_window_of_few_echoes_does_not_move_the_rings_on(advrob, robot):

@@ -40,7 +40,7 @@ def test_lost_fix_rings_without_taking_the_fixes_are_refused(tmp_path):
         load_config(path)
     path.write_text(path.read_text() + "navigation:\n  lost_fix_rings: 0\n")
     assert load_config(path).navigation.lost_fix_rings == 0
-    assert load_config(None).navigation.lost_fix_rings == 2  # the default takes them
+    assert load_config(None).navigation.lost_fix_rings == 3  # the default takes them
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.rglob("*.yaml")), ids=lambda p: p.stem)
@@ -51,6 +51,7 @@ def test_the_shipped_configs_load(path):
         assert loc.odometry.k_r_m == loc.odometry.k_l_m == 5e-5
         assert loc.update_min_new_points == 0 and not loc.lost_fix_adopt
         assert nav.dwa.navfn_free_robot and not nav.stuck_place_fix and nav.lost_fix_rings == 0
+        assert nav.lost_fix_search_deg == 35.0
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 
