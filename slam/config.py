@@ -96,7 +96,10 @@ class RunConfig(StrictModel):
     @model_validator(mode="after")
     def _rings_need_adopt(self) -> RunConfig:
         if self.navigation.lost_fix_rings and not self.localisation.lost_fix_adopt:
-            raise ValueError("navigation.lost_fix_rings needs localisation.lost_fix_adopt")
+            raise ValueError(
+                "navigation.lost_fix_rings needs localisation.lost_fix_adopt "
+                "(without it, set navigation.lost_fix_rings: 0)"
+            )
         return self
 
 
