@@ -126,6 +126,15 @@ def _read_cov(path: Path, n_lines: int, idx, ok, n: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Metrics
 # ---------------------------------------------------------------------------------------------
+def _common_steps(run: dict) -> tuple[list[str], np.ndarray]:
+    """The estimates present in ``run`` and the steps where every one of them exists (once
+    F0 is known): what the accuracy figures are computed over."""
+    present = [n for n in ESTIMATES if np.isfinite(run[n]).any()]
+    if not present:
+        return present, np.zeros(len(run["t"]), dtype=bool)
+    return present, np.all([np.all(np.isfinite(run[n]), axis=1) for n in present], axis=0)
+
+
 def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict]:
     """One row per estimate present in the run."""
     from slam.evaluation import ate, rpe
@@ -149,10 +158,9 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
         "f0_axis_error_deg": loc.get("f0_axis_error_deg"),
     }
     # Every estimate over the same steps: those where all of them exist (F0 known).
-    present = [n for n in ESTIMATES if np.isfinite(run[n]).any()]
+    present, common_rows = _common_steps(run)
     if not present:
         return []
-    common_rows = np.all([np.all(np.isfinite(run[n]), axis=1) for n in present], axis=0)
     rows = []
     for name in present:
         est = np.where(common_rows[:, None], run[name], np.nan)
@@ -189,10 +197,7 @@ def error_over_time(runs: list[dict], window_s: float = 20.0) -> dict[str, np.nd
     n_win = 0
     binned = []
     for run in runs:
-        present = [n for n in ESTIMATES if np.isfinite(run[n]).any()]
-        if not present:
-            continue
-        common = np.all([np.all(np.isfinite(run[n]), axis=1) for n in present], axis=0)
+        present, common = _common_steps(run)
         if not common.any():
             continue
         t = run["t"][common]
