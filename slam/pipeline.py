@@ -43,6 +43,10 @@ from slam.posegraph import GraphResult, PoseGraph
 from slam.sonarfilter import make_sonar_filter
 from slam.trajectory import write_tum
 
+# A goal counts as truly reached when the true pose ends its step within this distance of the
+# goal: about half the robot's width (0.415 m), so the body covers the goal point.
+TRUE_ARRIVAL_M = 0.2
+
 
 @dataclass
 class RunResult:
@@ -84,6 +88,7 @@ class RunResult:
     backend: str = "builtin"
     backend_error: str | None = None  # the robot failed mid-run (CoppeliaSim gone)
     faults: list[tuple[float, str]] = field(default_factory=list)  # injected: (t, what)
+    goal_poses: list[np.ndarray | None] = field(default_factory=list)  # per step, F0; None: no goal
 
     @property
     def steps(self) -> int:
@@ -172,7 +177,27 @@ class RunResult:
             out["kidnap_recovery_s"] = rec
         return out
 
+    def true_arrival(self) -> list[tuple[float, float]]:
+        """Per mission step, where the robot truly ended it: the true pose's distance [m] and
+        heading error [deg] to the goal posture when the step ended (NaN: no goal, or not
+        ended). The navigator judges "reached" on the pose it drives with; this is the check."""
+        out = []
+        for k, s in enumerate(self.outcomes):
+            goal = self.goal_poses[k] if k < len(self.goal_poses) else None
+            if goal is None or not math.isfinite(s.t_end) or not len(self.t):
+                out.append((math.nan, math.nan))
+                continue
+            true = self.truth_f0[min(np.searchsorted(self.t, s.t_end), len(self.t) - 1)]
+            out.append(
+                (
+                    float(np.hypot(*(true[:2] - goal[:2]))),
+                    math.degrees(geo.wrap_angle(float(true[2] - goal[2]))),
+                )
+            )
+        return out
+
     def metrics(self) -> dict:
+        arrival = self.true_arrival()
         return {
             "complete": self.complete,
             "interrupted": self.interrupted,
@@ -187,7 +212,13 @@ class RunResult:
             "real_time_factor": round(float(self.t[-1]) / max(self.wall_time_s, 1e-9), 1),
             "online_wall_time_s": round(self.online_wall_time_s, 3),
             "goals_reached": sum(s.status == "reached" for s in self.goals),
+            "goals_reached_true": sum(
+                s.status == "reached" and e[0] <= TRUE_ARRIVAL_M
+                for s, e in zip(self.outcomes, arrival, strict=True)
+                if s.kind == "goal"
+            ),
             "goals_total": len(self.goals),
+            "true_arrival_m": TRUE_ARRIVAL_M,
             "steps_done": sum(s.status == "reached" for s in self.outcomes),
             "steps_total": len(self.outcomes),
             "collisions": self.collisions,
@@ -195,7 +226,10 @@ class RunResult:
             "path_length_m": round(self.path_length_m, 3),
             "localisation": self.localisation_metrics(),
             "mapping": self.mapping_metrics(),
-            "mission": [_clean(asdict(s)) for s in self.outcomes],
+            "mission": [
+                _clean(asdict(s) | {"true_distance_m": d, "true_heading_error_deg": h})
+                for s, (d, h) in zip(self.outcomes, arrival, strict=True)
+            ],
         }
 
 
@@ -550,6 +584,7 @@ def run(
         truth_f0=truth[:n],
         wheel_cmd=cmds[:n],
         outcomes=navigator.outcomes,
+        goal_poses=[task.pose if task.kind == "goal" else None for task in navigator.tasks],
         collisions=sim.collisions,
         collision_steps=collision_steps,
         wall_time_s=time.perf_counter() - wall0,

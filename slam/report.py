@@ -151,6 +151,7 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
         "complete": m.get("complete"),
         "goals_reached": m.get("goals_reached"),
         "goals_total": m.get("goals_total"),
+        "goals_reached_true": m.get("goals_reached_true"),
         "collisions": m.get("collisions"),
         "sim_time_s": m.get("sim_time_s"),
         "path_length_m": m.get("path_length_m"),
@@ -184,6 +185,30 @@ def evaluate_run(run: dict, align: str, rpe_m: float, rpe_s: float) -> list[dict
 
 def _num(v) -> float:
     return float(v) if isinstance(v, int | float) else math.nan
+
+
+def _true_arrival_lines(runs: list[dict]) -> list[str]:
+    """Where the reached goals truly were: the navigator judges "reached" on the pose it
+    drives with, the true pose may be elsewhere (runs written before this check: none)."""
+    dist = [
+        s["true_distance_m"]
+        for r in runs
+        for s in r["metrics"].get("mission") or []
+        if s.get("kind") == "goal"
+        and s.get("status") == "reached"
+        and isinstance(s.get("true_distance_m"), int | float)
+    ]
+    if not dist:
+        return []
+    radius = _num(runs[0]["metrics"].get("true_arrival_m"))
+    d = np.array(dist)
+    return [
+        f"Reached goals by the true pose ({len(d)}): within {radius:g} m "
+        f"{int(np.sum(d <= radius))}, within 0.1 m {int(np.sum(d <= 0.1))}; true distance "
+        f"median {100 * np.median(d):.1f} cm, 90th percentile {100 * np.percentile(d, 90):.1f} "
+        f"cm, worst {100 * d.max():.1f} cm.",
+        "",
+    ]
 
 
 def error_over_time(runs: list[dict], window_s: float = 20.0) -> dict[str, np.ndarray]:
@@ -262,6 +287,7 @@ def report_markdown(
         f"{n_runs} run(s); goals reached {goals:.0f} / {total:.0f}; collisions {coll:.0f}. "
         f"ATE alignment: {align}. Figures: median (min–max) over the runs.",
         "",
+        *_true_arrival_lines(runs),
         "## Trajectory error",
         "",
         summary_table(
@@ -384,6 +410,7 @@ def report_markdown(
                 g = sum(_num(r["goals_reached"]) for r in sel)
                 gt = sum(_num(r["goals_total"]) for r in sel)
                 col = sum(_num(r["collisions"]) for r in sel)
+                true = sum(_num(r.get("goals_reached_true")) for r in sel)
                 table.append(
                     [
                         c,
@@ -391,24 +418,35 @@ def report_markdown(
                         len(sel),
                         f"{np.nanmedian(v):.3f} ({np.nanmin(v):.3f}–{np.nanmax(v):.3f})",
                         f"{g:.0f}/{gt:.0f}",
+                        "n/a" if math.isnan(true) else f"{true:.0f}",
                         f"{col:.0f}",
                     ]
                 )
-        header = ["combination", "estimate", "runs", "ATE RMSE [m]", "goals", "collisions"]
+        header = [
+            "combination",
+            "estimate",
+            "runs",
+            "ATE RMSE [m]",
+            "goals",
+            "truly reached",
+            "collisions",
+        ]
         out += ["## Per combination", "", markdown_table(header, table), ""]
     if figures:
         out += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     out += [
         "## Runs",
         "",
-        "| run | seed | goals | collisions | sim time [s] |",
-        "|---|---|---|---|---|",
+        "| run | seed | goals | truly within the arrival radius | collisions | sim time [s] |",
+        "|---|---|---|---|---|---|",
     ]
     for r in runs:
         m = r["metrics"]
+        true = m.get("goals_reached_true")
         out.append(
             f"| {r['folder'].name} | {m.get('seed')} | {m.get('goals_reached')}/"
-            f"{m.get('goals_total')} | {m.get('collisions')} | {m.get('sim_time_s')} |"
+            f"{m.get('goals_total')} | {'n/a' if true is None else true} | "
+            f"{m.get('collisions')} | {m.get('sim_time_s')} |"
         )
     return "\n".join(out) + "\n"
 

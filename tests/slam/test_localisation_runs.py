@@ -55,3 +55,50 @@ def test_f0_is_found_from_the_advrob_start(seed, monkeypatch):
     assert result.collisions == 0
     main = next(nav for kind, nav in calls if kind == "walls")  # not the bootstrap's
     assert next(kind for kind, nav in calls if nav is main) == "walls"
+
+
+def test_goals_are_also_judged_by_where_the_robot_truly_ended():
+    """The navigator says "reached" on the pose it drives with; the metrics add where the true
+    pose was when the step ended, and count the goals truly within the arrival radius."""
+    from navigation.navigator import StepOutcome
+
+    t = 0.05 * np.arange(201)  # 10 s
+    truth = np.zeros((201, 3))
+    truth[:, 0] = 0.1 * t  # 1 m east by 10 s, heading 0
+    steps = [
+        StepOutcome("near", "goal", "reached", 0.0, 2.0),  # truly at x = 0.2
+        StepOutcome("door", "door", "reached", 2.0, 4.0),
+        StepOutcome("off", "goal", "reached", 4.0, 8.0),  # truly at x = 0.8
+        StepOutcome("late", "goal", "timeout", 8.0, 10.0),
+        StepOutcome("never", "goal"),
+    ]
+    goals = [
+        np.array([0.25, 0.1, np.radians(10.0)]),
+        None,
+        np.array([0.4, 0.0, 0.0]),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([2.0, 0.0, 0.0]),
+    ]
+    result = pipeline.RunResult(
+        t=t,
+        truth_f0=truth,
+        wheel_cmd=np.zeros((201, 2)),
+        outcomes=steps,
+        collisions=0,
+        collision_steps=0,
+        wall_time_s=1.0,
+        complete=False,
+        scene_name="synthetic",
+        seed=0,
+        goal_poses=goals,
+    )
+    m = result.metrics()
+    assert m["goals_reached"] == 2 and m["true_arrival_m"] == pipeline.TRUE_ARRIVAL_M
+    assert m["goals_reached_true"] == 1  # "off" ended 0.4 m from its goal
+    mission = {s["name"]: s for s in m["mission"]}
+    assert mission["near"]["true_distance_m"] == pytest.approx(np.hypot(0.05, 0.1), abs=1e-4)
+    assert mission["near"]["true_heading_error_deg"] == pytest.approx(-10.0, abs=1e-3)
+    assert mission["off"]["true_distance_m"] == pytest.approx(0.4, abs=1e-4)
+    assert mission["late"]["true_distance_m"] == pytest.approx(0.0, abs=1e-4)  # not "reached"
+    assert mission["door"]["true_distance_m"] is None  # a door pass has no goal posture
+    assert mission["never"]["true_distance_m"] is None

@@ -52,6 +52,7 @@ def test_run_folder_contents(small_run):
     metrics = json.loads((small_run / "metrics.json").read_text())
     assert metrics["complete"] and metrics["collisions"] == 0
     assert metrics["goals_reached"] == metrics["goals_total"] == 2
+    assert metrics["goals_reached_true"] == 2  # the true pose too ended within 0.2 m
     t, poses = read_tum(small_run / "truth.tum")
     assert len(t) == metrics["steps"] + 1
     assert np.allclose(np.diff(t), 0.05)
