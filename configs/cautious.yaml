@@ -1,4 +1,4 @@
-# A cautious EKF, the default until the thirteenth session (README "Localisation": python -m
+# A cautious EKF, the default until the thirteenth session (docs/localisation.md: python -m
 # slam.run --config configs/cautious.yaml): twice the drive's odometry noise, every line fused
 # however old its returns, lost fixes only ever confirmed (never taken meanwhile) and searched
 # around the estimate alone, within 35 deg, the robot's own cells free in the navigation

@@ -2,7 +2,7 @@
 # configs/faulty_sonar.yaml): the confirmed-echo filter (slam/sonarfilter.py) before the
 # localiser, navigator and grid, and behaviour triggers (wall ahead, corners) that must hold
 # for 10 periods (0.5 s), and an echo memory that needs two readings per obstacle and
-# forgets after 10 s. See README, "Reliability".
+# forgets after 10 s. See docs/reliability.md.
 sonar_filter: confirmed
 navigation:
   confirm_steps: 10

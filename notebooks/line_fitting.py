@@ -38,7 +38,7 @@ from slam.lines import fit_line, fit_line_cartesian
 from slam.segment import SegmentConfig, ransac
 
 TRIALS = 200  # Monte Carlo trials per setting
-RUNS = 1  # replays of the default mission for the segmenters (5 in the README's table)
+RUNS = 1  # replays of the default mission for the segmenters (5 in docs/localisation.md)
 rng = np.random.default_rng(0)
 
 # %% [markdown]

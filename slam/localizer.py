@@ -65,7 +65,7 @@ class LocalizerConfig(StrictModel):
     # thirteenth session it took twice that, a margin the kidnapped runs needed (2.5e-5 alone:
     # 165 of 180 goals against 179); with the lost fixes taken meanwhile and searched around
     # rings (lost_fix_adopt, navigation.lost_fix_rings) they need it no more, and the tour's
-    # mean NEES is inside the band (README, "Localisation"; configs/cautious.yaml has 5e-5).
+    # mean NEES is inside the band (docs/localisation.md; configs/cautious.yaml has 5e-5).
     # The radius and track factors are the built-in simulator's default drive calibrated by
     # ``python -m slam.calibrate`` (seed 0, 30 runs of each kind; the drive's true factors are
     # 1.001, 0.999 and 1.005). A run on CoppeliaSim takes the nominal 1.0 unless its
@@ -94,7 +94,7 @@ class LocalizerConfig(StrictModel):
         description="once a corner is found, the robot stands still for this many readings and "
         "the parallel side sonars (US1/US16, US8/US9) measure the walls they see: the corner "
         "then takes those directions and distances instead of the buffer's, which the "
-        "odometry's heading drift bends (README, 'Localisation'); 0: take the corner as found",
+        "odometry's heading drift bends (docs/localisation.md); 0: take the corner as found",
     )
     f0_settle_min_pairs: int = Field(
         20, ge=2, description="... a wall measured so needs this many pair readings"
@@ -141,7 +141,7 @@ class LocalizerConfig(StrictModel):
         "re-fused shrank the heading sigma from 0.9 to 0.5 deg with the estimate 4 deg off "
         "(tour seed 36); 0.01 m / 0.5 deg brings the truth-driven tours' mean NEES of seeds "
         "20-39 from 5.35 to 4.50, but with the EKF driving costs the spurious-echo and "
-        "kidnapping runs goals (171 -> 159 and 171 -> 167 of 180; README, 'Localisation'), "
+        "kidnapping runs goals (171 -> 159 and 171 -> 167 of 180; docs/localisation.md), "
         "so it is off",
     )
     update_min_turn_deg: float = Field(0.0, ge=0, description="... or turned this")
@@ -172,7 +172,7 @@ class LocalizerConfig(StrictModel):
         "axes can pass the chi-square gate when the heading is uncertain (tour seed 26: right "
         "after a lost fix, heading std 3.8 deg, a line 8 deg off its axis turned the estimate "
         "8 deg the wrong way); while lost the gate alone decides, since the heading may be "
-        "far off (README, 'Localisation')",
+        "far off (docs/localisation.md)",
     )
     door_fix: bool = Field(
         True,
@@ -250,8 +250,8 @@ class LocalizerConfig(StrictModel):
         description="the divergence test looks only at lines with points from the last this "
         "many readings, and a divergence keeps those (None: every line counts, the whole "
         "buffer is dropped). The rest of the buffer was registered by the odometry, which does "
-        "not see a kidnapping: such a stale line keeps agreeing with the wrong pose (README, "
-        "'Reliability')",
+        "not see a kidnapping: such a stale line keeps agreeing with the wrong pose "
+        "(docs/reliability.md)",
     )
     divergence_fresh_points: int = Field(10, ge=1, description="... at least this many of them")
     relocalise_heading: bool = Field(

@@ -1,4 +1,4 @@
-# The kidnapping of kidnap.yaml with the optional re-localisation of README "Reliability"
+# The kidnapping of kidnap.yaml with the optional re-localisation of docs/reliability.md
 # (python -m slam.run --config configs/faults/kidnap_relocalise.yaml --seed S): the divergence
 # test looks at the lines of the newest returns only, and a lost filter whose lines are all
 # turned alike off the axes re-localises its heading and position against the grid.

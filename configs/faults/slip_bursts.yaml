@@ -1,4 +1,4 @@
-# Fault scenario of README "Reliability" (python -m slam.run --config configs/faults/slip_bursts.yaml --seed S),
+# Fault scenario of docs/reliability.md (python -m slam.run --config configs/faults/slip_bursts.yaml --seed S),
 # with the settings of configs/faulty_sonar.yaml.
 sonar_filter: confirmed
 navigation:

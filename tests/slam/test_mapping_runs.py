@@ -35,6 +35,6 @@ def test_small_room_map_and_pose_graph():
     # took other paths); before it 0.90, 0.90, 0.88 and 5.1, 4.0, 4.1 cm with the attributing
     # rebuild, 0.88, 0.87, 0.88 and 5.1, 4.0, 4.1 cm in one pass, 0.86, 0.83, 0.83 and 4.8,
     # 4.3, 4.5 cm with the grid's earlier p_hit 0.58, p_hit_edge 0.5, p_free 0.4. In this
-    # small room the second pass raises F1 but not the chamfer (README, "Mapping").
+    # small room the second pass raises F1 but not the chamfer (docs/mapping.md).
     assert np.mean(f1) > 0.85
     assert np.median(chamfer) < 0.05
