@@ -21,6 +21,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import numba
 import numpy as np
@@ -47,7 +48,7 @@ class DWAConfig(StrictModel):
         False,
         description="treat the robot's own cells as free in the navigation function (false: "
         "inside an echo smear the field then leads out instead of making them a pit; "
-        "README, 'Reliability')",
+        "docs/reliability.md)",
     )
     replan_s: float = Field(1.0, gt=0, description="navigation function refresh period")
     handover_m: float = Field(0.8, gt=0, description="posture controller takes over within")
@@ -58,6 +59,11 @@ class DWAConfig(StrictModel):
         "known wall (0: shortest paths)",
     )
     coastal_range_m: float = Field(0.7, gt=0, description="walls closer than this are in view")
+    coastal_profile: Literal["excess", "blind"] = Field(
+        "excess",
+        description="excess: the extra cost grows with the distance beyond coastal_range_m; "
+        "blind: every cell out of range costs coastal_weight more per metre",
+    )
     table_cell_m: float = Field(0.025, gt=0, description="resolution of the clearance table")
     w_progress: float = 1.0
     w_clearance: float = 0.2
@@ -138,7 +144,11 @@ class DynamicWindow:
         """Wall segments (K, 2, 2) the localiser knows: plans keep them in sonar range
         (coastal navigation); applied from the next plan on."""
         self._cell_cost = coastal_cost(
-            self.navfn, walls, self.cfg.coastal_range_m, self.cfg.coastal_weight
+            self.navfn,
+            walls,
+            self.cfg.coastal_range_m,
+            self.cfg.coastal_weight,
+            self.cfg.coastal_profile,
         )
 
     def _rollout(self, pose: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:

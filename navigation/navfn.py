@@ -210,10 +210,17 @@ def blocked_cells(points: np.ndarray, target: NavigationFunction, radius_m: floa
 
 
 def coastal_cost(
-    target: NavigationFunction, walls: np.ndarray, range_m: float, weight: float
+    target: NavigationFunction,
+    walls: np.ndarray,
+    range_m: float,
+    weight: float,
+    profile: str = "excess",
 ) -> np.ndarray:
     """Cost per metre of each cell of ``target``: 1 within ``range_m`` of one of the wall
-    segments ``walls`` (K, 2, 2), growing by ``weight`` per metre beyond it."""
+    segments ``walls`` (K, 2, 2); beyond it, ``profile`` ``"excess"`` adds ``weight`` per
+    metre of the excess distance, ``"blind"`` adds ``weight`` wherever it is (a blind metre
+    costs the same however far the wall: what the odometry loses depends on how far the robot
+    drives out of range, not on how deep into the open)."""
     rows, cols = target.shape
     if len(walls) == 0 or weight == 0:
         return np.ones((rows, cols))
@@ -222,4 +229,6 @@ def coastal_cost(
     for (c0, r0), (c1, r1) in px:
         cv2.line(free, (int(c0), int(r0)), (int(c1), int(r1)), 0, 1)
     d = cv2.distanceTransform(free, cv2.DIST_L2, 5) * target.cell
+    if profile == "blind":
+        return 1.0 + weight * (d > range_m)
     return 1.0 + weight * np.maximum(d - range_m, 0.0)
