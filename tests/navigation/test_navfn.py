@@ -38,6 +38,10 @@ def test_coastal_cost_grows_beyond_sonar_range():
     assert np.all(column[ys < 0.6] == 1.0)
     assert column[np.argmin(np.abs(ys - 3.05))] == pytest.approx(1 + 2.0 * (3.05 - 0.7), abs=0.1)
     assert np.all(coastal_cost(nf, np.zeros((0, 2, 2)), 0.7, 2.0) == 1.0)
+    # The "blind" profile: out of range is out of range, however far.
+    blind = coastal_cost(nf, wall, range_m=0.7, weight=2.0, profile="blind")[:, 50]
+    assert np.all(blind[ys < 0.6] == 1.0)
+    assert np.all(blind[ys > 0.8] == 3.0)
 
 
 def test_coastal_route_keeps_the_wall_in_view():
