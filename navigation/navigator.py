@@ -652,7 +652,10 @@ class Navigator:
             if not o.done:
                 return self._command(o.v, o.omega, math.nan, "escape")
             self._escape = None
-            how = "blocked both ways" if o.events else "done"
+            # The finished turn reports "scan_done"; only a turn given up is "escape_blocked"
+            # (until the fourteenth session every finished escape was logged as blocked).
+            blocked = any(kind == "escape_blocked" for kind, _ in o.events)
+            how = "blocked both ways" if blocked else "done"
             events.append(Event(t, "escaped", f"escape manoeuvre {how}, resuming"))
             self._reset_progress(t)
         if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):

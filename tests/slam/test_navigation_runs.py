@@ -11,6 +11,7 @@ import pytest
 from navigation.navigator import Task
 from slam import navtrials, pipeline
 from slam.config import RunConfig
+from slam.logger import NullLogger
 
 
 def _cfg(avoider="dwa", **nav):
@@ -77,10 +78,24 @@ def test_stuck_is_detected_and_escaped():
         pose=pipeline.prepare(cfg).scene.world_to_f0(np.array([2.0, 5.5, math.pi / 2])),
         timeout_s=60.0,
     )
-    result = _run(cfg, [task], [2.0, 2.5, math.pi / 2], duration=60.0)
+    events = []
+
+    class Events(NullLogger):
+        def event(self, text, level="INFO"):
+            events.append(text)
+
+    prepared = pipeline.prepare(cfg)
+    prepared = pipeline.Prepared(prepared.scene, [task], [], np.array([2.0, 2.5, math.pi / 2]))
+    result = pipeline.run(
+        cfg.model_copy(update={"duration_s": 60.0}), logger=Events(), prepared=prepared
+    )
     out = result.outcomes[0]
     assert out.escapes == 1 and out.status == "failed"
     assert result.collisions == 0
+    # The escape turned its quarter turn in the open: logged as done, not as blocked (every
+    # finished escape read "blocked both ways" before the fourteenth session).
+    ends = [e for e in events if "escape manoeuvre" in e]
+    assert ends and all(e.endswith("escape manoeuvre done, resuming") for e in ends), ends
 
 
 def test_scan_turn_and_wall_following():
