@@ -69,6 +69,13 @@ class DWAConfig(StrictModel):
     w_clearance: float = 0.2
     w_reference: float = 0.3
     w_speed: float = 0.05
+    w_heading: float = Field(
+        0.0,
+        ge=0,
+        description="weight of each arc's final heading down the navigation function "
+        "(the heading term of Fox, Burgard & Thrun's dynamic window), applied when the best "
+        "arc makes no progress: a turn in place then beats standing still (0: off)",
+    )
 
 
 @dataclass(frozen=True)
@@ -110,7 +117,8 @@ class DynamicWindow:
         )
         # Every arc starts at the robot, so in the robot's frame the arcs never change: their
         # clearance to a point depends only on where the point is. Tabulate it once.
-        self._ends = self._rollout(np.zeros(3), self._v, self._w)[:, -1, :2]
+        ends = self._rollout(np.zeros(3), self._v, self._w)[:, -1]
+        self._ends, self._end_th = ends[:, :2], ends[:, 2]
         self._table, self._table_half = _clearance_table(
             self._hx,
             self._hy,
@@ -195,6 +203,18 @@ class DynamicWindow:
             self._hy,
         )
 
+    def _downhill(self, pose: np.ndarray, c_end: np.ndarray) -> np.ndarray:
+        """Per arc, how far its final heading points down the navigation function: the fall
+        of the cost-to-go over ``HEADING_LOOKAHEAD_M`` straight on from the arc's end, per
+        metre, clipped to [-1, 1] (the cosine of the angle to the descent where the cost is 1
+        per metre). Progress alone scores a turn in place as standing still, so a robot
+        whose arcs towards the goal are all blocked stands still instead of turning."""
+        th = pose[2] + self._end_th
+        ends = _arc_ends(pose, self._ends)
+        ahead = ends + HEADING_LOOKAHEAD_M * np.column_stack([np.cos(th), np.sin(th)])
+        fall = (c_end - self.navfn.value(ahead)) / HEADING_LOOKAHEAD_M
+        return np.clip(fall, -1.0, 1.0)
+
     def choose(
         self,
         pose: np.ndarray,
@@ -241,12 +261,19 @@ class DynamicWindow:
         )
         score = np.where(ok, score, -np.inf)
         i = int(np.argmax(score))
+        if cfg.w_heading and progress[i] < STALL_PROGRESS:
+            # The best arc makes no headway: let the heading decide (a turn in place
+            # towards the descent then beats standing still).
+            score = score + cfg.w_heading * self._downhill(pose, c_end)
+            i = int(np.argmax(score))
         return DWAChoice(
             float(self._v[i]), float(self._w[i]), int(ok.sum()), float(clear[i]), False
         )
 
 
 _TABLE_ARCS = 8  # arcs per block of the clearance table
+HEADING_LOOKAHEAD_M = 0.3  # ``DynamicWindow._downhill``: three cells of the navigation function
+STALL_PROGRESS = 0.05  # the best arc gains less (of v_max * horizon_s): the heading term applies
 
 
 @numba.njit(cache=True, nogil=True)

@@ -93,3 +93,27 @@ def test_predicted_path_ends_at_the_goal():
     path = ctl.predict(np.array([0.0, 0.0, 0.0]), horizon_s=10.0, dt=0.02)
     assert np.hypot(*(path[-1, :2] - [1.0, 0.5])) < 0.02
     assert ctl(np.array([0.0, 0.0, 0.0])).v > 0  # predict() left the controller as it was
+
+
+@pytest.mark.parametrize("w_heading", [0.0, 0.3])
+def test_the_heading_term_turns_a_robot_whose_way_ahead_is_blocked(w_heading):
+    """Walls 0.42 m ahead and 0.55 m behind, the goal 3.5 m to the left: every arc that
+    moves is blocked or leads away, and progress alone scores a turn in place as standing
+    still, so without the heading term the robot creeps on at 1.3 cm/s; with it, it turns
+    left, where the navigation function falls."""
+    d = DynamicWindow(DWAConfig(w_heading=w_heading), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
+    ys = np.arange(3.0, 7.0, 0.05)
+    walls = np.vstack(
+        [
+            np.column_stack([np.full_like(ys, 5.42), ys]),
+            np.column_stack([np.full_like(ys, 4.45), ys]),
+        ]
+    )
+    pose = np.array([5.0, 5.0, 0.0])
+    d.maybe_replan(walls, np.array([5.0, 8.5]), pose, 0.0)
+    choice = d.choose(pose, walls, (0.0, 0.5), 3.5)
+    assert choice.admissible > 0
+    if w_heading:
+        assert choice.omega > 0.5 and choice.v < 0.1
+    else:
+        assert choice.omega == 0.0 and choice.v < 0.02
