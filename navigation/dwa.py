@@ -76,6 +76,9 @@ class DWAConfig(StrictModel):
         "(the heading term of Fox, Burgard & Thrun's dynamic window), applied when the best "
         "arc makes no progress: a turn in place then beats standing still (0: off)",
     )
+    heading_after_s: float = Field(
+        2.0, ge=0, description="... once the best arc has made no progress for this long"
+    )
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,8 @@ class DynamicWindow:
     ):
         self.cfg = cfg
         self.navfn = NavigationFunction(extent, cfg.navfn_cell_m)
+        self._now = 0.0  # the time of the last ``maybe_replan`` [s]
+        self._stall_since = math.inf  # since when the best arc has made no progress [s]
         self._hx = 0.5 * footprint_m[0] + cfg.margin_m
         self._hy = 0.5 * footprint_m[1] + cfg.margin_m
         self._hx0, self._hy0 = 0.5 * footprint_m[0], 0.5 * footprint_m[1]
@@ -140,6 +145,7 @@ class DynamicWindow:
     ) -> None:
         """Refresh the navigation function every ``replan_s`` or when the goal moves; the
         remembered obstacle points (N, 2) may be given as a function, called only then."""
+        self._now = t
         moved = self._plan_goal is None or np.hypot(*(goal_xy - self._plan_goal)) > 1e-6
         if moved or t - self._plan_t >= self.cfg.replan_s:
             pts = memory_points() if callable(memory_points) else memory_points
@@ -261,9 +267,12 @@ class DynamicWindow:
         )
         score = np.where(ok, score, -np.inf)
         i = int(np.argmax(score))
-        if cfg.w_heading and progress[i] < STALL_PROGRESS:
-            # The best arc makes no headway: let the heading decide (a turn in place
-            # towards the descent then beats standing still).
+        if progress[i] >= STALL_PROGRESS:
+            self._stall_since = math.inf
+        self._stall_since = min(self._stall_since, self._now)
+        if cfg.w_heading and self._now - self._stall_since >= cfg.heading_after_s:
+            # The best arc has made no headway for a while: let the heading decide (a turn in
+            # place towards the descent then beats standing still).
             score = score + cfg.w_heading * self._downhill(pose, c_end)
             i = int(np.argmax(score))
         return DWAChoice(

@@ -99,9 +99,10 @@ def test_predicted_path_ends_at_the_goal():
 def test_the_heading_term_turns_a_robot_whose_way_ahead_is_blocked(w_heading):
     """Walls 0.42 m ahead and 0.55 m behind, the goal 3.5 m to the left: every arc that
     moves is blocked or leads away, and progress alone scores a turn in place as standing
-    still, so without the heading term the robot creeps on at 1.3 cm/s; with it, it turns
-    left, where the navigation function falls."""
-    d = DynamicWindow(DWAConfig(w_heading=w_heading), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
+    still, so without the heading term the robot creeps on at 1.3 cm/s; with it, once that
+    has lasted ``heading_after_s``, it turns left, where the navigation function falls."""
+    cfg = DWAConfig(w_heading=w_heading, heading_after_s=2.0)
+    d = DynamicWindow(cfg, (0, 10, 0, 10), (0.519, 0.415), 0.0445)
     ys = np.arange(3.0, 7.0, 0.05)
     walls = np.vstack(
         [
@@ -110,10 +111,15 @@ def test_the_heading_term_turns_a_robot_whose_way_ahead_is_blocked(w_heading):
         ]
     )
     pose = np.array([5.0, 5.0, 0.0])
-    d.maybe_replan(walls, np.array([5.0, 8.5]), pose, 0.0)
-    choice = d.choose(pose, walls, (0.0, 0.5), 3.5)
-    assert choice.admissible > 0
-    if w_heading:
-        assert choice.omega > 0.5 and choice.v < 0.1
-    else:
-        assert choice.omega == 0.0 and choice.v < 0.02
+    choices = []
+    for k in range(25):  # 2.5 s of decisions, the robot held in place
+        d.maybe_replan(walls, np.array([5.0, 8.5]), pose, 0.1 * k)
+        choices.append(d.choose(pose, walls, (0.0, 0.5), 3.5))
+    assert all(c.admissible > 0 for c in choices)
+    for c in choices[:20]:  # stalled for less than heading_after_s: as without the term
+        assert c.omega == 0.0 and c.v < 0.02
+    for c in choices[20:]:
+        if w_heading:
+            assert c.omega > 0.5 and c.v < 0.1
+        else:
+            assert c.omega == 0.0 and c.v < 0.02
