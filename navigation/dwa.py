@@ -267,10 +267,9 @@ class DynamicWindow:
         )
         score = np.where(ok, score, -np.inf)
         i = int(np.argmax(score))
-        if progress[i] >= STALL_PROGRESS:
-            self._stall_since = math.inf
-        self._stall_since = min(self._stall_since, self._now)
-        if cfg.w_heading and self._now - self._stall_since >= cfg.heading_after_s:
+        stalled = progress[i] < STALL_PROGRESS
+        self._stall_since = min(self._stall_since, self._now) if stalled else math.inf
+        if cfg.w_heading and stalled and self._now - self._stall_since >= cfg.heading_after_s:
             # The best arc has made no headway for a while: let the heading decide (a turn in
             # place towards the descent then beats standing still).
             score = score + cfg.w_heading * self._downhill(pose, c_end)
