@@ -189,26 +189,43 @@ def _num(v) -> float:
 
 def _true_arrival_lines(runs: list[dict]) -> list[str]:
     """Where the reached goals truly were: the navigator judges "reached" on the pose it
-    drives with, the true pose may be elsewhere (runs written before this check: none)."""
-    dist = [
-        s["true_distance_m"]
-        for r in runs
-        for s in r["metrics"].get("mission") or []
-        if s.get("kind") == "goal"
-        and s.get("status") == "reached"
-        and isinstance(s.get("true_distance_m"), int | float)
-    ]
-    if not dist:
+    drives with, the true pose may be elsewhere. A summary line, and a table per goal when
+    there are several (runs written before this check: nothing)."""
+    by_goal: dict[str, list[float]] = {}
+    for r in runs:
+        for s in r["metrics"].get("mission") or []:
+            d = s.get("true_distance_m")
+            if s.get("kind") == "goal" and s.get("status") == "reached" and _is_num(d):
+                by_goal.setdefault(s.get("name", "?"), []).append(float(d))
+    if not by_goal:
         return []
     radius = _num(runs[0]["metrics"].get("true_arrival_m"))
-    d = np.array(dist)
-    return [
+    d = np.concatenate([np.array(v) for v in by_goal.values()])
+    out = [
         f"Reached goals by the true pose ({len(d)}): within {radius:g} m "
         f"{int(np.sum(d <= radius))}, within 0.1 m {int(np.sum(d <= 0.1))}; true distance "
         f"median {100 * np.median(d):.1f} cm, 90th percentile {100 * np.percentile(d, 90):.1f} "
         f"cm, worst {100 * d.max():.1f} cm.",
         "",
     ]
+    if len(by_goal) > 1:
+        rows = [
+            [
+                name,
+                len(v),
+                int(np.sum(np.array(v) <= radius)),
+                f"{100 * np.median(v):.1f}",
+                f"{100 * max(v):.1f}",
+            ]
+            for name, v in by_goal.items()
+        ]
+        header = ["goal", "reached", f"truly within {radius:g} m", "median [cm]", "worst [cm]"]
+        out += [markdown_table(header, rows), ""]
+    return out
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def error_over_time(runs: list[dict], window_s: float = 20.0) -> dict[str, np.ndarray]:

@@ -51,6 +51,8 @@ def test_a_sweep_writes_runs_tables_report_and_figures(sweep):
     # The small room's 4 goals, all truly reached within 0.2 m (the EKF within 5 cm there).
     assert "Reached goals by the true pose (4): within 0.2 m 4," in report
     assert "| truly within the arrival radius |" in report
+    assert "| goal | reached | truly within 0.2 m | median [cm] | worst [cm] |" in report
+    assert "| south_middle | 2 | 2 |" in report and "| east_up | 2 | 2 |" in report
     for png in ("trajectories.png", "errors.png", "ate.png"):
         assert (sweep / png).read_bytes().startswith(b"\x89PNG"), png
     assert json.loads((sweep / "results.json").read_text())[0]["alignment"] == "none"
