@@ -195,11 +195,14 @@ def _true_arrival_lines(runs: list[dict]) -> list[str]:
     for r in runs:
         for s in r["metrics"].get("mission") or []:
             d = s.get("true_distance_m")
-            if s.get("kind") == "goal" and s.get("status") == "reached" and _is_num(d):
+            if s.get("kind") == "goal" and s.get("status") == "reached" and math.isfinite(_num(d)):
                 by_goal.setdefault(s.get("name", "?"), []).append(float(d))
     if not by_goal:
         return []
-    radius = _num(runs[0]["metrics"].get("true_arrival_m"))
+    radius = next(
+        (_num(r["metrics"]["true_arrival_m"]) for r in runs if "true_arrival_m" in r["metrics"]),
+        math.nan,
+    )
     d = np.concatenate([np.array(v) for v in by_goal.values()])
     out = [
         f"Reached goals by the true pose ({len(d)}): within {radius:g} m "
@@ -222,10 +225,6 @@ def _true_arrival_lines(runs: list[dict]) -> list[str]:
         header = ["goal", "reached", f"truly within {radius:g} m", "median [cm]", "worst [cm]"]
         out += [markdown_table(header, rows), ""]
     return out
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def error_over_time(runs: list[dict], window_s: float = 20.0) -> dict[str, np.ndarray]:
