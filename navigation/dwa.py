@@ -209,14 +209,14 @@ class DynamicWindow:
             self._hy,
         )
 
-    def _downhill(self, pose: np.ndarray, c_end: np.ndarray) -> np.ndarray:
+    def _downhill(self, pose: np.ndarray, ends: np.ndarray, c_end: np.ndarray) -> np.ndarray:
         """Per arc, how far its final heading points down the navigation function: the fall
-        of the cost-to-go over ``HEADING_LOOKAHEAD_M`` straight on from the arc's end, per
-        metre, clipped to [-1, 1] (the cosine of the angle to the descent where the cost is 1
-        per metre). Progress alone scores a turn in place as standing still, so a robot
-        whose arcs towards the goal are all blocked stands still instead of turning."""
+        of the cost-to-go from its end (``ends`` (S, 2), where it is ``c_end``) over
+        ``HEADING_LOOKAHEAD_M`` straight on, per metre, clipped to [-1, 1] (the cosine of the
+        angle to the descent where the cost is 1 per metre). Progress alone scores a turn in
+        place as standing still, so a robot whose arcs towards the goal are all blocked
+        stands still instead of turning."""
         th = pose[2] + self._end_th
-        ends = _arc_ends(pose, self._ends)
         ahead = ends + HEADING_LOOKAHEAD_M * np.column_stack([np.cos(th), np.sin(th)])
         fall = (c_end - self.navfn.value(ahead)) / HEADING_LOOKAHEAD_M
         return np.clip(fall, -1.0, 1.0)
@@ -252,7 +252,8 @@ class DynamicWindow:
             i = int(np.argmax(clear))
             return DWAChoice(float(self._v[i]), float(self._w[i]), 0, float(clear[i]), False)
         c_now = float(self.navfn.value(pose[None, :2])[0])
-        c_end = self.navfn.value(_arc_ends(pose, self._ends))
+        ends = _arc_ends(pose, self._ends)
+        c_end = self.navfn.value(ends)
         span = cfg.v_max_m_s * cfg.horizon_s
         progress = np.clip((c_now - c_end) / span, -1.0, 1.0)
         ref_term = -(
@@ -272,7 +273,7 @@ class DynamicWindow:
         if cfg.w_heading and stalled and self._now - self._stall_since >= cfg.heading_after_s:
             # The best arc has made no headway for a while: let the heading decide (a turn in
             # place towards the descent then beats standing still).
-            score = score + cfg.w_heading * self._downhill(pose, c_end)
+            score = score + cfg.w_heading * self._downhill(pose, ends, c_end)
             i = int(np.argmax(score))
         return DWAChoice(
             float(self._v[i]), float(self._w[i]), int(ok.sum()), float(clear[i]), False

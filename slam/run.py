@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         m = result.metrics()
         print(
             f"{out}: {m['goals_reached']}/{m['goals_total']} goals reached "
-            f"({m['goals_reached_true']} within {pipeline.TRUE_ARRIVAL_M:g} m by the true pose), "
+            f"({m['goals_reached_true']} within {m['true_arrival_m']:g} m by the true pose), "
             f"{m['collisions']} collisions, {m['sim_time_s']:.1f} s simulated in "
             f"{m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}x real time)"
         )
