@@ -16,6 +16,7 @@ localisation:
 navigation:
   dwa:
     navfn_free_robot: true
+    progress_in: cost     # the default until the fifteenth session
   stuck_place_fix: false
   lost_fix_rings: 0
   lost_fix_search_deg: 35.0

@@ -59,6 +59,13 @@ class DWAConfig(StrictModel):
         "known wall (0: shortest paths)",
     )
     coastal_range_m: float = Field(0.7, gt=0, description="walls closer than this are in view")
+    coastal_extend_m: float = Field(
+        0.0,
+        ge=0,
+        description="plan as if each known wall ran on this far beyond both ends of its seen "
+        "stretch (indoor walls are long: the robot then keeps an unseen stretch in view, "
+        "where it is one, and maps it; 0: the seen stretches only)",
+    )
     coastal_profile: Literal["excess", "blind"] = Field(
         "excess",
         description="excess: the extra cost grows with the distance beyond coastal_range_m; "
@@ -66,6 +73,15 @@ class DWAConfig(StrictModel):
     )
     table_cell_m: float = Field(0.025, gt=0, description="resolution of the clearance table")
     w_progress: float = 1.0
+    progress_in: Literal["metres", "cost"] = Field(
+        "metres",
+        description="an arc's progress, clipped at 1: the navigation function's drop over "
+        "v_max * horizon_s times the cost per metre where the robot is ('metres': the metres "
+        "it descends the field), or over v_max * horizon_s alone ('cost', the default until "
+        "the fifteenth session: out of the walls' coastal range, where a metre costs more "
+        "than 1, every arc that moves on saturates the clip, and the posture controller's "
+        "straight line to the goal decides; docs/navigation.md)",
+    )
     w_clearance: float = 0.2
     w_reference: float = 0.3
     w_speed: float = 0.05
@@ -115,6 +131,7 @@ class DynamicWindow:
         self._plan_t = -np.inf
         self._plan_goal: np.ndarray | None = None
         self._cell_cost: np.ndarray | None = None
+        self._plan_cost: np.ndarray | None = None  # the cell cost of the current plan
         self.reach_m = (
             max(abs(cfg.v_min_m_s), cfg.v_max_m_s) * cfg.horizon_s
             + math.hypot(self._hx, self._hy)
@@ -152,11 +169,18 @@ class DynamicWindow:
             blocked = blocked_cells(pts, self.navfn, self.cfg.inflate_m)
             robot = pose[:2] if self.cfg.navfn_free_robot else None
             self.navfn.plan(blocked, goal_xy, robot, self._cell_cost)
+            self._plan_cost = self._cell_cost
             self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
 
     def set_known_walls(self, walls: np.ndarray) -> None:
         """Wall segments (K, 2, 2) the localiser knows: plans keep them in sonar range
         (coastal navigation); applied from the next plan on."""
+        walls = np.asarray(walls, dtype=float)
+        if self.cfg.coastal_extend_m > 0 and len(walls):
+            d = walls[:, 1] - walls[:, 0]
+            u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+            ext = self.cfg.coastal_extend_m * u
+            walls = np.stack([walls[:, 0] - ext, walls[:, 1] + ext], axis=1)
         self._cell_cost = coastal_cost(
             self.navfn,
             walls,
@@ -255,6 +279,8 @@ class DynamicWindow:
         ends = _arc_ends(pose, self._ends)
         c_end = self.navfn.value(ends)
         span = cfg.v_max_m_s * cfg.horizon_s
+        if cfg.progress_in == "metres" and self._plan_cost is not None:
+            span *= float(self._plan_cost[self.navfn.cell_of(pose[:2])])
         progress = np.clip((c_now - c_end) / span, -1.0, 1.0)
         ref_term = -(
             ((self._v - v_ref) / cfg.v_max_m_s) ** 2

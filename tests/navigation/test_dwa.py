@@ -123,3 +123,44 @@ def test_the_heading_term_turns_a_robot_whose_way_ahead_is_blocked(w_heading):
             assert c.omega > 0.5 and c.v < 0.1
         else:
             assert c.omega == 0.0 and c.v < 0.02
+
+
+@pytest.mark.parametrize("progress_in", ["cost", "metres"])
+def test_progress_in_metres_follows_the_coastal_route(progress_in):
+    """A known wall along y = 0, the robot 1.6 m from it (out of sonar range) heading for a
+    goal 8 m ahead, the posture controller's command straight on. The coastal field falls
+    fastest towards the wall, but out there it falls by 2.8 per metre: in cost units every
+    arc that moves on gains more than the clip and they tie, so the reference keeps the robot
+    going straight, blind. In metres of descent the arc down the field wins: it drops to the
+    wall's coastal range and runs along it."""
+    d = DynamicWindow(DWAConfig(progress_in=progress_in), (0, 10, -1, 6), (0.519, 0.415), 0.0445)
+    d.set_known_walls(np.array([[[0.0, 0.0], [10.0, 0.0]]]))
+    pose, goal, none = np.array([1.0, 1.6, 0.0]), np.array([9.0, 1.6]), np.zeros((0, 2))
+    ys = []
+    for k in range(60):  # 6 s, each choice held for 0.1 s
+        d.maybe_replan(none, goal, pose, 0.1 * k)
+        c = d.choose(pose, none, (0.5, 0.0), float(np.hypot(*(goal - pose[:2]))))
+        th = pose[2]
+        pose = pose + 0.1 * np.array([c.v * math.cos(th), c.v * math.sin(th), c.omega])
+        ys.append(pose[1])
+    assert pose[0] > 3.5  # it went on, either way
+    if progress_in == "cost":
+        assert min(ys) > 1.55
+    else:
+        assert ys[-1] < 0.8 and min(ys) > 0.6
+
+
+def test_known_walls_can_be_planned_as_running_on():
+    """``coastal_extend_m``: the coastal cost treats a known wall as longer than its seen
+    stretch, by that much at both ends."""
+    seen = np.array([[[0.0, 0.0], [2.0, 0.0]]])  # along y = 0, seen from x = 0 to 2
+    costs = {}
+    for extend in (0.0, 2.0):
+        d = DynamicWindow(DWAConfig(coastal_extend_m=extend), (-3, 7, -1, 4), (0.519, 0.415), 0.0445)
+        d.set_known_walls(seen)
+        costs[extend] = {
+            x: float(d._cell_cost[d.navfn.cell_of(np.array([x, 0.3]))]) for x in (1.0, 3.5, 5.0)
+        }
+    assert costs[0.0][1.0] == costs[2.0][1.0] == 1.0
+    assert costs[0.0][3.5] > 2.0 and costs[2.0][3.5] == 1.0  # 1.5 m past the end: in view
+    assert costs[2.0][5.0] > 1.0  # 1 m past the extension: not
