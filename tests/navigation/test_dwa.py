@@ -156,7 +156,9 @@ def test_known_walls_can_be_planned_as_running_on():
     seen = np.array([[[0.0, 0.0], [2.0, 0.0]]])  # along y = 0, seen from x = 0 to 2
     costs = {}
     for extend in (0.0, 2.0):
-        d = DynamicWindow(DWAConfig(coastal_extend_m=extend), (-3, 7, -1, 4), (0.519, 0.415), 0.0445)
+        d = DynamicWindow(
+            DWAConfig(coastal_extend_m=extend), (-3, 7, -1, 4), (0.519, 0.415), 0.0445
+        )
         d.set_known_walls(seen)
         costs[extend] = {
             x: float(d._cell_cost[d.navfn.cell_of(np.array([x, 0.3]))]) for x in (1.0, 3.5, 5.0)
