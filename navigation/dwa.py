@@ -11,8 +11,11 @@ echo cells (``navigation.memory``), so it never chooses a move that would touch 
 has seen. Its goal term is the progress along a navigation function (cost-to-go computed by
 Dijkstra over the same memory, ``navigation.navfn``), as in Brock & Khatib's global dynamic
 window: the robot is drawn around obstacles instead of towards them, which removes the limit
-cycles in front of walls. Near the goal, when the posture controller's own command is free,
-that command is used as is, so the final posture is exactly the Siegwart controller's.
+cycles in front of walls. Progress is counted in metres down the field (its drop over the cost
+per metre where the robot is): the coastal cost makes a blind metre dearer than 1, and in cost
+units every arc that moves on would reach the score's clip and tie. Near the goal, when the
+posture controller's own command is free, that command is used as is, so the final posture is
+exactly the Siegwart controller's.
 """
 
 from __future__ import annotations
