@@ -66,8 +66,8 @@ class DWAConfig(StrictModel):
         0.0,
         ge=0,
         description="plan as if each known wall ran on this far beyond both ends of its seen "
-        "stretch (indoor walls are long: the robot then keeps an unseen stretch in view, "
-        "where it is one, and maps it; 0: the seen stretches only)",
+        "stretch (indoor walls are long: the robot then keeps their unseen stretches in view, "
+        "where there are any; 0: the seen stretches only)",
     )
     coastal_profile: Literal["excess", "blind"] = Field(
         "excess",
