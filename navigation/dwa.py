@@ -134,7 +134,6 @@ class DynamicWindow:
         self._plan_t = -np.inf
         self._plan_goal: np.ndarray | None = None
         self._cell_cost: np.ndarray | None = None
-        self._plan_cost: np.ndarray | None = None  # the cell cost of the current plan
         self.reach_m = (
             max(abs(cfg.v_min_m_s), cfg.v_max_m_s) * cfg.horizon_s
             + math.hypot(self._hx, self._hy)
@@ -172,7 +171,6 @@ class DynamicWindow:
             blocked = blocked_cells(pts, self.navfn, self.cfg.inflate_m)
             robot = pose[:2] if self.cfg.navfn_free_robot else None
             self.navfn.plan(blocked, goal_xy, robot, self._cell_cost)
-            self._plan_cost = self._cell_cost
             self._plan_t, self._plan_goal = t, np.asarray(goal_xy, dtype=float).copy()
 
     def set_known_walls(self, walls: np.ndarray) -> None:
@@ -282,8 +280,9 @@ class DynamicWindow:
         ends = _arc_ends(pose, self._ends)
         c_end = self.navfn.value(ends)
         span = cfg.v_max_m_s * cfg.horizon_s
-        if cfg.progress_in == "metres" and self._plan_cost is not None:
-            span *= float(self._plan_cost[self.navfn.cell_of(pose[:2])])
+        cost = self.navfn.cell_cost
+        if cfg.progress_in == "metres" and cost is not None:
+            span *= float(cost[self.navfn.cell_of(pose[:2])])
         progress = np.clip((c_now - c_end) / span, -1.0, 1.0)
         ref_term = -(
             ((self._v - v_ref) / cfg.v_max_m_s) ** 2

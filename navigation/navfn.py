@@ -41,6 +41,11 @@ class NavigationFunction:
         self.goal: np.ndarray | None = None
         self._inputs: tuple | None = None  # (blocked, goal cell, cell cost) of the last plan
 
+    @property
+    def cell_cost(self) -> np.ndarray | None:
+        """The cost per metre of each cell the current field was computed with (None: 1)."""
+        return None if self._inputs is None else self._inputs[2]
+
     def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
         c, r = np.floor((np.asarray(xy, dtype=float) - self.origin) / self.cell).astype(int)
         return int(np.clip(r, 0, self.shape[0] - 1)), int(np.clip(c, 0, self.shape[1] - 1))
