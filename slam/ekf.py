@@ -216,11 +216,18 @@ class LineEKF:
             out.append(Match(i, j, d2))
         return out
 
-    def update(self, lines: list[Line]) -> list[tuple[Match, float]]:
-        """Fuse the matched observations one after the other; returns (match, NIS) pairs."""
+    def update(
+        self, lines: list[Line], skip: set[int] | frozenset[int] = frozenset()
+    ) -> list[tuple[Match, float]]:
+        """Fuse the matched observations one after the other; returns (match, NIS) pairs.
+        Observations matched to the map lines ``skip`` are paired but not fused (their NIS is
+        the gate's Mahalanobis distance)."""
         done = []
         for match in self.associate(lines):
             obs, m = lines[match.observation], self.map[match.map_index]
+            if match.map_index in skip:
+                done.append((match, match.mahalanobis2))
+                continue
             # filterpy evaluates both at the prior state: predict the line once.
             prior = self.pose
             z_hat, H = predict_line(prior, m)
@@ -267,6 +274,63 @@ class LineEKF:
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
             done.append((i, v * v / S, axis))
         return done
+
+    def update_echoes(
+        self,
+        ranges: np.ndarray,
+        model: EchoModel,
+        gate: float,
+        ambiguity_m: float,
+        inset_m: float,
+        exact_walls_only: bool = True,
+        floor_m: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Fuse single echoes (ranges (S,) [m], inf: none) with the walls of the map that
+        explain them (``predict_echoes``): each sensor's echo is paired with the nearest wall
+        predicted to give one, unless a second wall is predicted within ``ambiguity_m`` of it
+        (a corner), and fused when it passes the chi-square gate ``gate`` (1 dof); the echoes
+        that pass are fused together, their noise independent. With ``exact_walls_only``
+        only walls without a covariance (the F0 walls, a known map) are used: an echo a
+        reading is many looks at one wall, whose own error the filter does not keep and would
+        count anew each time. An echo whose predicted range the filter already knows to
+        within ``floor_m`` (std) is left out: the walls' own error (the practical's F0 lies 3 mm
+        outside the advRob walls' faces) and the sensor's unmodelled ones do not average away
+        over thousands of echoes. Returns the sensors fused and their NIS."""
+        walls = [w for w in self.map if w.cov is None or not exact_walls_only]
+        have = np.isfinite(ranges)
+        if not walls or not have.any():
+            return np.zeros(0, dtype=int), np.zeros(0)
+        pred = predict_echoes(self.pose, model, walls, inset_m)
+        rho = pred.range
+        order = np.argsort(rho, axis=1)
+        rows = np.arange(len(rho))
+        j = order[:, 0]
+        best = rho[rows, j]
+        second = rho[rows, order[:, 1]] if rho.shape[1] > 1 else np.full(len(rho), math.inf)
+        use = have & np.isfinite(best)
+        use[use] = second[use] - best[use] > ambiguity_m
+        if not use.any():
+            return np.zeros(0, dtype=int), np.zeros(0)
+        i = np.flatnonzero(use)
+        j = j[i]
+        H = np.column_stack([pred.d_x[i, j], pred.d_y[i, j], pred.d_theta[i, j]])
+        v = ranges[i] - best[i]
+        R = model.sigma**2
+        hph = np.einsum("ki,ij,kj->k", H, self.kf.P, H)
+        nis = v * v / (hph + R)
+        keep = (nis <= gate) & (hph >= floor_m**2)
+        if not keep.any():
+            return np.zeros(0, dtype=int), np.zeros(0)
+        i, H, v, nis = i[keep], H[keep], v[keep], nis[keep]
+        z_hat = best[i]
+        self.kf.update(
+            ranges[i].reshape(-1, 1),
+            lambda x, H=H: H,
+            lambda x, z_hat=z_hat: z_hat.reshape(-1, 1),
+            R=np.eye(len(i)) * R,
+        )
+        self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
+        return i, nis
 
     def update_position(self, z: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
         """Fuse a measured position (x, y) of the reference point, or a whole pose
@@ -316,6 +380,89 @@ class LineEKF:
         P[:2, :2] = self.kf.P[:2, :2]
         P[2, 2] = var_heading
         self.kf.P = P
+
+
+@dataclass(frozen=True)
+class EchoModel:
+    """The sonar ring as the filter models it, for updates with single echoes
+    (``LineEKF.update_echoes``): sensor positions (S, 2) [m] and beam yaws (S,) [rad] in the
+    base frame, the cone's half angle and the incidence limit [rad], the reach [m], and the
+    range std assumed per echo [m]."""
+
+    xy: np.ndarray
+    yaw: np.ndarray
+    half_angle: float
+    incidence_max: float
+    range_min: float
+    range_max: float
+    sigma: float
+
+
+@dataclass(frozen=True)
+class EchoPrediction:
+    """Each sensor's predicted echo off each map wall, (S, M) arrays: the range [m] (inf where
+    the wall gives none: behind the sensor, outside the cone's reach or the incidence limit,
+    or off the wall's seen stretch) and its derivatives by the pose (x, y, theta)."""
+
+    range: np.ndarray
+    d_x: np.ndarray
+    d_y: np.ndarray
+    d_theta: np.ndarray
+
+
+def predict_echoes(
+    pose: np.ndarray, model: EchoModel, walls: list[MapLine], inset_m: float = 0.0
+) -> EchoPrediction:
+    """The echo each sensor would receive from each wall alone, with its Jacobian: the
+    simulator's closed form for a straight wall (``sim.sonar``) at angle phi between the beam
+    and the wall's normal, d the sensor's perpendicular distance to it:
+
+        |phi| <= half angle:              rho = d              (the foot of the perpendicular)
+        half < |phi| <= half + incidence: rho = d / cos(|phi| - half)   (the cone's edge)
+
+    The reflecting point must lie on the wall's seen stretch, ``inset_m`` inside its ends
+    (beyond them the wall may stop or open: a door)."""
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    mx, my = model.xy[:, 0], model.xy[:, 1]
+    sx, sy = x + c * mx - s * my, y + s * mx + c * my  # sensors in F0 (S,)
+    dsx, dsy = -s * mx - c * my, c * mx - s * my  # their derivatives by theta
+    psi = th + model.yaw  # beam directions (S,)
+    a = np.array([w.alpha for w in walls])
+    r = np.array([w.r for w in walls])
+    f = np.array([float(w.facing) for w in walls])
+    t0 = np.array([-math.inf if w.t0 is None else w.t0 + inset_m for w in walls])
+    t1 = np.array([math.inf if w.t1 is None else w.t1 - inset_m for w in walls])
+    ca, sa = np.cos(a), np.sin(a)
+    # d = facing (r - n.s): the distance towards the face it sees, > 0 on its side.
+    d = f * (r - np.outer(sx, ca) - np.outer(sy, sa))  # (S, M)
+    dd_x, dd_y = -f * ca, -f * sa  # (M,)
+    dd_th = -f * (np.outer(dsx, ca) + np.outer(dsy, sa))  # (S, M)
+    # The direction from the sensor to the wall is facing * n.
+    phi = wrap_angle(a + np.where(f < 0, math.pi, 0.0) - psi[:, None])
+    e = np.maximum(np.abs(phi) - model.half_angle, 0.0)
+    ce = np.cos(e)
+    rho = d / ce
+    # The reflecting point: the foot of the perpendicular, or along the cone's nearer edge.
+    edge = np.abs(phi) > model.half_angle
+    ray = np.where(edge, psi[:, None] + np.sign(phi) * model.half_angle, psi[:, None] + phi)
+    px, py = sx[:, None] + rho * np.cos(ray), sy[:, None] + rho * np.sin(ray)
+    t = -px * sa + py * ca
+    ok = (
+        (d > 0.0)
+        & (e <= model.incidence_max)
+        & (rho >= model.range_min)
+        & (rho <= model.range_max)
+        & (t >= t0)
+        & (t <= t1)
+    )
+    # d rho / d theta: d's change over cos e, plus rho tan e times de/dtheta = -sign(phi)
+    # (tan e is 0 inside the cone).
+    tan_e = np.tan(e)
+    d_th = dd_th / ce - rho * tan_e * np.sign(phi)
+    return EchoPrediction(
+        np.where(ok, rho, math.inf), dd_x / ce, dd_y / ce, np.where(ok, d_th, 0.0)
+    )
 
 
 def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:

@@ -38,8 +38,9 @@ from pydantic import Field, model_validator
 from sim import geometry as geo
 from sim.compiled import CompiledScene
 from sim.robot import RobotSpec
+from sim.sonar import SonarConfig
 from sim.strict import StrictModel
-from slam.ekf import LineEKF, MapLine
+from slam.ekf import EchoModel, LineEKF, MapLine
 from slam.frame0 import Corner, corner_of, find_corner
 from slam.grid import OccupancyGrid
 from slam.hough import HoughConfig, hough_lines
@@ -145,6 +146,39 @@ class LocalizerConfig(StrictModel):
         "so it is off",
     )
     update_min_turn_deg: float = Field(0.0, ge=0, description="... or turned this")
+    echo_updates: bool = Field(
+        False,
+        description="fuse single echoes, each reading, with the map walls that explain them "
+        "(the cone's closed form, slam.ekf.predict_echoes): the range to a known wall without "
+        "the scan buffer, whose returns the odometry registered",
+    )
+    echo_sigma_m: float = Field(0.01, gt=0, description="... range std assumed per echo")
+    echo_gate: float = Field(6.63, gt=0, description="... chi-square gate, 1 dof (99 %)")
+    echo_ambiguity_m: float = Field(
+        0.05,
+        ge=0,
+        description="... an echo two walls predict within this of each other is left out",
+    )
+    echo_inset_m: float = Field(
+        0.1, ge=0, description="... the reflecting point at least this inside a wall's seen stretch"
+    )
+    echo_floor_m: float = Field(
+        0.005,
+        ge=0,
+        description="... only while the filter's std of the predicted range is at least this "
+        "(thousands of echoes of one wall would take the estimate below its error: the "
+        "practical's F0 lies 3 mm outside the walls' faces)",
+    )
+    echo_exact_walls_only: bool = Field(
+        True,
+        description="... only with walls known exactly (the F0 walls, a known map), not the "
+        "grown ones, whose error the filter does not keep",
+    )
+    echo_lines: bool = Field(
+        True,
+        description="... and lines matched to those walls are still fused (false: the lines "
+        "only test and grow the map, their returns were fused as echoes)",
+    )
     map_add_min_points: int = Field(60, ge=2)
     map_add_min_length_m: float = Field(1.5, gt=0)
     map_snap_deg: float = Field(4.0, ge=0, description="snap new walls to the F0 axes within")
@@ -323,18 +357,34 @@ class Localizer:
         known_map: list[MapLine] | None = None,
         sonar_range_m: float = math.inf,
         dt: float | None = None,
+        sonar: SonarConfig | None = None,
     ):
         """``start_f0``: the robot's start pose in F0 when it is known (no bootstrap); None to
         find F0 from a corner. ``known_map``: a fixed line map in F0 (it does not grow); None
         to start from the two F0 walls and grow. ``sonar_range_m``: the sonars' reach (a wall
         beyond it is not waited for while F0's corner is measured). ``dt``: the reading
-        period [s], for the odometry's glitch test."""
+        period [s], for the odometry's glitch test. ``sonar``: the ring's cone, for
+        ``echo_updates``."""
         self.known_map = known_map
         self.robot = robot
         self.cfg = cfg
         self.odometry = Odometry(robot, cfg.odometry, np.zeros(3), dt=dt)
         self.buffer = ScanBuffer(cfg.scan, robot.sonar_xy, robot.sonar_yaw)
         self.sonar_range_m = sonar_range_m
+        self.echo_model: EchoModel | None = None
+        if cfg.echo_updates:
+            if sonar is None:
+                raise ValueError("echo_updates needs the sonar's cone (Localizer(sonar=...))")
+            self.echo_model = EchoModel(
+                robot.sonar_xy,
+                robot.sonar_yaw,
+                math.radians(sonar.cone_half_angle_deg),
+                math.radians(sonar.incidence_max_deg),
+                sonar.range_min_m,
+                sonar.range_max_m,
+                cfg.echo_sigma_m,
+            )
+        self.echo_fused = 0  # echoes fused (echo_updates)
         self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
         self._settle: _Settle | None = None  # F0's corner, being measured standing still
         self.ekf: LineEKF | None = None
@@ -412,6 +462,18 @@ class Localizer:
         ds_r, ds_l = self.odometry.update(wheel_angles)
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
+            if self.echo_model is not None and self._settle is None and not self.lost:
+                cfg = self.cfg
+                fused, _ = self.ekf.update_echoes(
+                    ranges,
+                    self.echo_model,
+                    cfg.echo_gate,
+                    cfg.echo_ambiguity_m,
+                    cfg.echo_inset_m,
+                    cfg.echo_exact_walls_only,
+                    cfg.echo_floor_m,
+                )
+                self.echo_fused += len(fused)
         out = LocalizerOutput(self.odometry.pose.copy(), self.f0_known, None, None)
         for wheel, jump in self.odometry.glitches[n_glitches:]:
             side = ("left", "right")[wheel]
@@ -472,7 +534,12 @@ class Localizer:
             need = self.cfg.divergence_fresh_points
             fresh = {i for i, k in enumerate(keep) if recent[segs[k].indices].sum() >= need}
         out.candidates = lines
-        fused = self.ekf.update(lines)
+        skip = set()
+        if self.echo_model is not None and not self.cfg.echo_lines:
+            # Their returns were fused as echoes already.
+            exact_only = self.cfg.echo_exact_walls_only
+            skip = {j for j, w in enumerate(self.ekf.map) if w.cov is None or not exact_only}
+        fused = self.ekf.update(lines, skip)
         out.nis = [nis for _, nis in fused]
         out.fused = [(lines[m.observation], m.map_index) for m, _ in fused]
         matched = {m.observation for m, _ in fused}

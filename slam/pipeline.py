@@ -388,7 +388,13 @@ def run(
         else None
     )
     localizer = Localizer(
-        cfg.robot, cfg.localisation, start_f0, known_map, cfg.sim.sonar.range_max_m, sim.dt
+        cfg.robot,
+        cfg.localisation,
+        start_f0,
+        known_map,
+        cfg.sim.sonar.range_max_m,
+        sim.dt,
+        sonar=cfg.sim.sonar,
     )
     navigator = Navigator(
         prepared.tasks,
