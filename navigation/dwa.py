@@ -87,6 +87,15 @@ class DWAConfig(StrictModel):
     )
     w_clearance: float = 0.2
     w_reference: float = 0.3
+    still_reference_weight: float = Field(
+        1.0,
+        ge=0,
+        description="when the best arc is standing still while an admissible one descends the "
+        "navigation function, the choice is made again with w_reference times this (1: never "
+        "again). In a tight spot the posture controller may ask for a turn in place the robot "
+        "has no room for; the arc nearest it is then standing still, and the reference term "
+        "kept it there against arcs that descend the field (docs/navigation.md)",
+    )
     w_speed: float = 0.05
     w_heading: float = Field(
         0.0,
@@ -130,6 +139,7 @@ class DynamicWindow:
         v = np.union1d(np.linspace(cfg.v_min_m_s, cfg.v_max_m_s, cfg.n_v), [0.0])  # + turn in place
         w = np.linspace(-cfg.omega_max_rad_s, cfg.omega_max_rad_s, cfg.n_omega)
         self._v, self._w = (a.ravel() for a in np.meshgrid(v, w, indexing="ij"))
+        self._still = int(np.flatnonzero((self._v == 0.0) & (self._w == 0.0))[0])
         self._tk = np.linspace(cfg.horizon_s / cfg.n_t, cfg.horizon_s, cfg.n_t)
         self._plan_t = -np.inf
         self._plan_goal: np.ndarray | None = None
@@ -288,14 +298,24 @@ class DynamicWindow:
             ((self._v - v_ref) / cfg.v_max_m_s) ** 2
             + ((self._w - w_ref) / cfg.omega_max_rad_s) ** 2
         )
-        score = (
-            cfg.w_progress * progress
-            + cfg.w_clearance * np.minimum(clear, 0.5) / 0.5
-            + cfg.w_reference * ref_term
-            + cfg.w_speed * self._v / cfg.v_max_m_s
-        )
-        score = np.where(ok, score, -np.inf)
+        def scores(w_reference: float) -> np.ndarray:
+            score = (
+                cfg.w_progress * progress
+                + cfg.w_clearance * np.minimum(clear, 0.5) / 0.5
+                + w_reference * ref_term
+                + cfg.w_speed * self._v / cfg.v_max_m_s
+            )
+            return np.where(ok, score, -np.inf)
+
+        score = scores(cfg.w_reference)
         i = int(np.argmax(score))
+        if (
+            cfg.still_reference_weight != 1.0
+            and i == self._still
+            and np.max(np.where(ok, progress, -1.0)) >= STALL_PROGRESS
+        ):
+            score = scores(cfg.w_reference * cfg.still_reference_weight)
+            i = int(np.argmax(score))
         stalled = progress[i] < STALL_PROGRESS
         self._stall_since = min(self._stall_since, self._now) if stalled else math.inf
         if cfg.w_heading and stalled and self._now - self._stall_since >= cfg.heading_after_s:

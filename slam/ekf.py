@@ -288,14 +288,15 @@ class LineEKF:
         """Fuse single echoes (ranges (S,) [m], inf: none) with the walls of the map that
         explain them (``predict_echoes``): each sensor's echo is paired with the nearest wall
         predicted to give one, unless a second wall is predicted within ``ambiguity_m`` of it
-        (a corner), and fused when it passes the chi-square gate ``gate`` (1 dof); the echoes
-        that pass are fused together, their noise independent. With ``exact_walls_only``
+        (a corner), and fused when it passes the chi-square gate ``gate`` (1 dof), their noise
+        independent. With ``exact_walls_only``
         only walls without a covariance (the F0 walls, a known map) are used: an echo a
         reading is many looks at one wall, whose own error the filter does not keep and would
         count anew each time. An echo whose predicted range the filter already knows to
-        within ``floor_m`` (std) is left out: the walls' own error (the practical's F0 lies 3 mm
-        outside the advRob walls' faces) and the sensor's unmodelled ones do not average away
-        over thousands of echoes. Returns the sensors fused and their NIS."""
+        within ``floor_m`` (std; after the echoes fused before it) is left out: the walls' own
+        error (the practical's F0 lies 3 mm outside the advRob walls' faces) and the sensor's
+        unmodelled ones do not average away over thousands of echoes. Returns the sensors
+        fused and their NIS."""
         walls = [w for w in self.map if w.cov is None or not exact_walls_only]
         have = np.isfinite(ranges)
         if not walls or not have.any():
@@ -314,23 +315,34 @@ class LineEKF:
         i = np.flatnonzero(use)
         j = j[i]
         H = np.column_stack([pred.d_x[i, j], pred.d_y[i, j], pred.d_theta[i, j]])
-        v = ranges[i] - best[i]
-        R = model.sigma**2
-        hph = np.einsum("ki,ij,kj->k", H, self.kf.P, H)
-        nis = v * v / (hph + R)
-        keep = (nis <= gate) & (hph >= floor_m**2)
-        if not keep.any():
-            return np.zeros(0, dtype=int), np.zeros(0)
-        i, H, v, nis = i[keep], H[keep], v[keep], nis[keep]
-        z_hat = best[i]
-        self.kf.update(
-            ranges[i].reshape(-1, 1),
-            lambda x, H=H: H,
-            lambda x, z_hat=z_hat: z_hat.reshape(-1, 1),
-            R=np.eye(len(i)) * R,
-        )
-        self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
-        return i, nis
+        # One scalar update per echo, all linearised at the prior (as one stacked update would
+        # be, which this equals when none is left out), so that the floor and the gate see the
+        # covariance the echoes before left. Written out on the filter's x and P, as
+        # ``predict`` is: a 3-state scalar update is cheaper than filterpy's matrix one.
+        x0 = self.kf.x[:, 0].copy()
+        x, P = x0.copy(), self.kf.P.copy()
+        R, floor2 = model.sigma**2, floor_m**2
+        fused, nis = [], []
+        for k, sensor in enumerate(i):
+            h = H[k]
+            ph = P @ h
+            hph = float(h @ ph)
+            if hph < floor2:
+                continue
+            s = hph + R
+            v = float(ranges[sensor] - best[sensor] - h @ (x - x0))
+            if v * v > gate * s:
+                continue
+            gain = ph / s
+            x = x + gain * v
+            P = P - np.outer(gain, ph)
+            fused.append(sensor)
+            nis.append(v * v / s)
+        if fused:
+            x[2] = wrap_angle(float(x[2]))
+            self.kf.x = x.reshape(3, 1)
+            self.kf.P = 0.5 * (P + P.T)
+        return np.array(fused, dtype=int), np.array(nis)
 
     def update_position(self, z: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
         """Fuse a measured position (x, y) of the reference point, or a whole pose

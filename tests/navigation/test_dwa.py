@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -166,3 +168,25 @@ def test_known_walls_can_be_planned_as_running_on():
     assert costs[0.0][1.0] == costs[2.0][1.0] == 1.0
     assert costs[0.0][3.5] > 2.0 and costs[2.0][3.5] == 1.0  # 1.5 m past the end: in view
     assert costs[2.0][5.0] > 1.0  # 1 m past the extension: not
+
+
+@pytest.mark.parametrize("still_reference_weight", [1.0, 0.0])
+def test_a_reference_the_robot_has_no_room_for_does_not_keep_it_standing(still_reference_weight):
+    """Tour seed 34 at ghost_default, in the gap between the ghost's foliage and the partition
+    (2.8 cm of clearance): the posture controller asks for a turn in place to the right, which
+    the gap has no room for. The admissible arc nearest that command is standing still, and
+    with the reference term at full weight it beat every arc that descends the navigation
+    function, for 10 s at a time (four escapes, the goal given up). Chosen again without the
+    reference, the robot backs out turning left."""
+    data = json.loads((Path(__file__).parent / "data" / "tight_spot.json").read_text())
+    cfg = DWAConfig(coastal_weight=3.0, still_reference_weight=still_reference_weight)
+    d = DynamicWindow(cfg, (-2.075, 12.925, -4.55, 10.45), (0.519, 0.415), 0.0445)
+    d.set_known_walls(np.array(data["known_walls"]))
+    pose, echoes = np.array(data["pose"]), np.array(data["memory_points"])
+    d.maybe_replan(echoes, np.array(data["goal"]), pose, 0.0)
+    c = d.choose(pose, echoes, tuple(data["reference"]), data["goal_distance"])
+    assert c.admissible > 0
+    if still_reference_weight == 1.0:
+        assert c.v == 0.0 and c.omega == 0.0
+    else:
+        assert c.v < 0.0 and c.omega > 0.5
