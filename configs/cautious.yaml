@@ -13,10 +13,13 @@ localisation:
     k_l_m: 5.0e-5
   update_min_new_points: 0
   lost_fix_adopt: false
+  echo_updates: false     # the default until the sixteenth session
 navigation:
   dwa:
     navfn_free_robot: true
     progress_in: cost     # the default until the fifteenth session
+    coastal_weight: 2.0   # ... until the sixteenth
+    still_reference_weight: 1.0
   stuck_place_fix: false
   lost_fix_rings: 0
   lost_fix_search_deg: 35.0

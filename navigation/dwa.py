@@ -56,7 +56,7 @@ class DWAConfig(StrictModel):
     replan_s: float = Field(1.0, gt=0, description="navigation function refresh period")
     handover_m: float = Field(0.8, gt=0, description="posture controller takes over within")
     coastal_weight: float = Field(
-        2.0,
+        3.0,
         ge=0,
         description="extra cost per metre and per metre beyond coastal_range_m from every "
         "known wall (0: shortest paths)",
@@ -88,7 +88,7 @@ class DWAConfig(StrictModel):
     w_clearance: float = 0.2
     w_reference: float = 0.3
     still_reference_weight: float = Field(
-        1.0,
+        0.0,
         ge=0,
         description="when the best arc is standing still while an admissible one descends the "
         "navigation function, the choice is made again with w_reference times this (1: never "
@@ -298,6 +298,7 @@ class DynamicWindow:
             ((self._v - v_ref) / cfg.v_max_m_s) ** 2
             + ((self._w - w_ref) / cfg.omega_max_rad_s) ** 2
         )
+
         def scores(w_reference: float) -> np.ndarray:
             score = (
                 cfg.w_progress * progress

@@ -147,7 +147,7 @@ class LocalizerConfig(StrictModel):
     )
     update_min_turn_deg: float = Field(0.0, ge=0, description="... or turned this")
     echo_updates: bool = Field(
-        False,
+        True,
         description="fuse single echoes, each reading, with the map walls that explain them "
         "(the cone's closed form, slam.ekf.predict_echoes): the range to a known wall without "
         "the scan buffer, whose returns the odometry registered",
@@ -364,7 +364,7 @@ class Localizer:
         to start from the two F0 walls and grow. ``sonar_range_m``: the sonars' reach (a wall
         beyond it is not waited for while F0's corner is measured). ``dt``: the reading
         period [s], for the odometry's glitch test. ``sonar``: the ring's cone, for
-        ``echo_updates``."""
+        ``echo_updates`` (None: the CoppeliaSim profile's)."""
         self.known_map = known_map
         self.robot = robot
         self.cfg = cfg
@@ -373,8 +373,7 @@ class Localizer:
         self.sonar_range_m = sonar_range_m
         self.echo_model: EchoModel | None = None
         if cfg.echo_updates:
-            if sonar is None:
-                raise ValueError("echo_updates needs the sonar's cone (Localizer(sonar=...))")
+            sonar = SonarConfig() if sonar is None else sonar
             self.echo_model = EchoModel(
                 robot.sonar_xy,
                 robot.sonar_yaw,

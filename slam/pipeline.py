@@ -79,6 +79,7 @@ class RunResult:
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
+    echo_updates: int = 0  # single echoes fused (localisation.echo_updates)
     heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
     encoder_glitches: int = 0  # encoder increments the odometry refused (faster than the wheel)
     lost_alarms: int = 0  # losses the navigator's scene check declared
@@ -132,6 +133,7 @@ class RunResult:
                 out["nees_mean"] = float(np.nanmean(e))
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
+            out["echo_updates"] = self.echo_updates
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
             out["place_fixes_refused"] = self.door_fixes.get("refused", 0)
@@ -614,6 +616,7 @@ def run(
         ranges=ranges[:n],
         door_fixes=door_fixes,
         divergences=localizer.divergences,
+        echo_updates=localizer.echo_fused,
         heading_relocalisations=localizer.heading_relocalisations,
         encoder_glitches=len(localizer.odometry.glitches),
         lost_alarms=localizer.lost_alarms,

@@ -157,6 +157,11 @@ def test_a_wall_off_its_seen_stretch_gives_no_predicted_echo(robot):
     assert np.isfinite(predict_echoes(pose, _model(robot), wider).range).any()
 
 
-def test_echo_updates_need_the_sonars_cone(robot):
-    with pytest.raises(ValueError, match="sonar"):
-        Localizer(robot, LocalizerConfig(echo_updates=True))
+def test_echo_updates_take_the_sonars_cone(robot):
+    wide = SonarConfig(cone_half_angle_deg=20.0, range_max_m=2.0)
+    loc = Localizer(robot, LocalizerConfig(echo_updates=True), sonar=wide)
+    assert loc.echo_model.half_angle == pytest.approx(math.radians(20.0))
+    assert loc.echo_model.range_max == 2.0
+    default = Localizer(robot, LocalizerConfig(echo_updates=True)).echo_model
+    assert default.half_angle == pytest.approx(math.radians(15.0))  # CoppeliaSim's
+    assert Localizer(robot, LocalizerConfig(echo_updates=False)).echo_model is None
