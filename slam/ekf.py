@@ -20,6 +20,11 @@ map during the run carries the (alpha, r) covariance it was added with; it is ad
 each update (the filter does not keep the wall in its state, so this is the part of the wall's
 error it can still account for).
 
+Single echoes (``update_echoes``) are fused too, each reading, with the walls known exactly
+(the F0 walls, a known map): ``predict_echoes`` gives the range each sensor's cone would
+measure off each wall, the simulator's closed form, and its Jacobian; each echo is a scalar
+update against the nearest wall that explains it.
+
 In an orthogonal building any long wall also fixes the heading up to quarter turns
 (``update_heading``): the line's direction in F0 is the nearest axis. This one-dimensional
 update (chi-square gate with 1 degree of freedom) keeps the heading between map walls.
@@ -289,14 +294,13 @@ class LineEKF:
         explain them (``predict_echoes``): each sensor's echo is paired with the nearest wall
         predicted to give one, unless a second wall is predicted within ``ambiguity_m`` of it
         (a corner), and fused when it passes the chi-square gate ``gate`` (1 dof), their noise
-        independent. With ``exact_walls_only``
-        only walls without a covariance (the F0 walls, a known map) are used: an echo a
-        reading is many looks at one wall, whose own error the filter does not keep and would
-        count anew each time. An echo whose predicted range the filter already knows to
-        within ``floor_m`` (std; after the echoes fused before it) is left out: the walls' own
-        error (the practical's F0 lies 3 mm outside the advRob walls' faces) and the sensor's
-        unmodelled ones do not average away over thousands of echoes. Returns the sensors
-        fused and their NIS."""
+        independent. With ``exact_walls_only`` only walls without a covariance (the F0 walls,
+        a known map) are used: an echo a reading is many looks at one wall, whose own error
+        the filter does not keep and would count anew each time. An echo whose predicted range
+        the filter already knows to within ``floor_m`` (std; after the echoes fused before it)
+        is left out: the walls' own error (the practical's F0 lies 3 mm outside the advRob
+        walls' faces) and the sensor's unmodelled ones do not average away over thousands of
+        echoes. Returns the sensors fused and their NIS."""
         walls = [w for w in self.map if w.cov is None or not exact_walls_only]
         have = np.isfinite(ranges)
         if not walls or not have.any():
