@@ -128,10 +128,17 @@ def test_no_coppeliasim_means_one_line_after_the_timeout(small):
     assert "tcp://127.0.0.1:1" in msg and "ZeroMQ remote API" in msg and "\n" not in msg
 
 
-def test_the_pipeline_runs_the_same_on_the_fake_as_on_the_builtin(small, fake):
+@pytest.mark.parametrize("pose_source", ["truth", "ekf"])
+def test_the_pipeline_runs_the_same_on_the_fake_as_on_the_builtin(small, fake, pose_source):
     """The whole mission through CoppeliaSim's protocol: same goals, same trajectory (the
-    settling step shifts the clock by one period) and the run says which backend it used."""
+    settling step shifts the clock by one period) and the run says which backend it used.
+    Driven by the true pose the two runs stay within 5 cm all along (3.1 cm). Driven by the
+    EKF, which fuses every echo, the shifted clock is enough for the two estimates to steer
+    apart for a while: they part by up to 11 cm before the second goal and end 2 cm apart."""
     cfg, prepared = small
+    cfg = cfg.model_copy(
+        update={"localisation": cfg.localisation.model_copy(update={"pose_source": pose_source})}
+    )
     ccfg = cfg.model_copy(
         update={"backend": "coppeliasim", "coppelia": CoppeliaConfig(port=fake.port)}
     )
@@ -142,7 +149,8 @@ def test_the_pipeline_runs_the_same_on_the_fake_as_on_the_builtin(small, fake):
     assert via.collisions == ref.collisions == 0
     n = min(len(via.t), len(ref.t))
     err = np.hypot(*(via.truth_f0[:n, :2] - ref.truth_f0[:n, :2]).T)
-    assert err.max() < 0.05, f"trajectories part by {err.max():.3f} m"
+    along = err if pose_source == "truth" else err[-1:]
+    assert along.max() < 0.05, f"trajectories part by {along.max():.3f} m"
 
 
 def _run_args(port, out, *extra) -> list[str]:

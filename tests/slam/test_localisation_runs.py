@@ -18,14 +18,14 @@ def test_ekf_drives_the_small_room_mission():
         m = result.metrics()
         loc = m["localisation"]
         assert m["goals_reached"] == m["goals_total"] and m["collisions"] == 0
-        # 5-6 lines fused on this short mission (12-13 before walls out of reach were left
-        # out, with the same ATE).
-        assert loc["line_updates"] >= 4
-        assert loc["ekf_ate_rmse_m"] < 0.05
+        # 3-4 lines and 68-80 single echoes fused on this short mission (without the echoes
+        # 4-7 lines, an ATE of 2.6-4.2 cm and 0.34-0.71 of dead reckoning).
+        assert loc["line_updates"] >= 2 and loc["echo_updates"] >= 40
+        assert loc["ekf_ate_rmse_m"] < 0.03  # measured 1.2-1.8 cm
         ratios.append(loc["ekf_ate_rmse_m"] / loc["odometry_ate_rmse_m"])
         ok = np.all(np.isfinite(result.ekf_cov), axis=(1, 2))
         assert np.all(np.linalg.eigvalsh(result.ekf_cov[ok]) > 0)  # stays positive definite
-    assert np.median(ratios) < 0.7  # the walls halve the dead-reckoning error
+    assert np.median(ratios) < 0.35  # measured 0.14-0.27
 
 
 @pytest.mark.parametrize("seed", [0, 18])
