@@ -413,6 +413,19 @@ class EchoModel:
     range_max: float
     sigma: float
 
+    @classmethod
+    def of_ring(cls, robot, sonar, sigma: float) -> EchoModel:
+        """The model of ``robot``'s ring with the cone of ``sonar`` (``sim.sonar.SonarConfig``)."""
+        return cls(
+            robot.sonar_xy,
+            robot.sonar_yaw,
+            math.radians(sonar.cone_half_angle_deg),
+            math.radians(sonar.incidence_max_deg),
+            sonar.range_min_m,
+            sonar.range_max_m,
+            sigma,
+        )
+
 
 @dataclass(frozen=True)
 class EchoPrediction:

@@ -374,15 +374,7 @@ class Localizer:
         self.echo_model: EchoModel | None = None
         if cfg.echo_updates:
             sonar = SonarConfig() if sonar is None else sonar
-            self.echo_model = EchoModel(
-                robot.sonar_xy,
-                robot.sonar_yaw,
-                math.radians(sonar.cone_half_angle_deg),
-                math.radians(sonar.incidence_max_deg),
-                sonar.range_min_m,
-                sonar.range_max_m,
-                cfg.echo_sigma_m,
-            )
+            self.echo_model = EchoModel.of_ring(robot, sonar, cfg.echo_sigma_m)
         self.echo_fused = 0  # echoes fused (echo_updates)
         self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
         self._settle: _Settle | None = None  # F0's corner, being measured standing still

@@ -24,16 +24,7 @@ WALLS = [
 
 
 def _model(robot, sigma=0.005) -> EchoModel:
-    cone = SonarConfig()
-    return EchoModel(
-        robot.sonar_xy,
-        robot.sonar_yaw,
-        math.radians(cone.cone_half_angle_deg),
-        math.radians(cone.incidence_max_deg),
-        cone.range_min_m,
-        cone.range_max_m,
-        sigma,
-    )
+    return EchoModel.of_ring(robot, SonarConfig(), sigma)
 
 
 def _walls():
