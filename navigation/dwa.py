@@ -139,7 +139,8 @@ class DynamicWindow:
         v = np.union1d(np.linspace(cfg.v_min_m_s, cfg.v_max_m_s, cfg.n_v), [0.0])  # + turn in place
         w = np.linspace(-cfg.omega_max_rad_s, cfg.omega_max_rad_s, cfg.n_omega)
         self._v, self._w = (a.ravel() for a in np.meshgrid(v, w, indexing="ij"))
-        self._still = int(np.flatnonzero((self._v == 0.0) & (self._w == 0.0))[0])
+        still = np.flatnonzero((self._v == 0.0) & (self._w == 0.0))
+        self._still = int(still[0]) if len(still) else None  # none with an even n_omega
         self._tk = np.linspace(cfg.horizon_s / cfg.n_t, cfg.horizon_s, cfg.n_t)
         self._plan_t = -np.inf
         self._plan_goal: np.ndarray | None = None
@@ -312,6 +313,7 @@ class DynamicWindow:
         i = int(np.argmax(score))
         if (
             cfg.still_reference_weight != 1.0
+            and self._still is not None
             and i == self._still
             and np.max(np.where(ok, progress, -1.0)) >= STALL_PROGRESS
         ):
