@@ -470,7 +470,8 @@ def predict_echoes(
     # The direction from the sensor to the wall is facing * n.
     phi = wrap_angle(a + np.where(f < 0, math.pi, 0.0) - psi[:, None])
     e = np.maximum(np.abs(phi) - model.half_angle, 0.0)
-    ce = np.cos(e)
+    # Beyond the incidence limit cos e may reach 0: those ranges are dropped below anyway.
+    ce = np.cos(np.minimum(e, model.incidence_max))
     rho = d / ce
     # The reflecting point: the foot of the perpendicular, or along the cone's nearer edge.
     edge = np.abs(phi) > model.half_angle

@@ -194,7 +194,7 @@ def test_a_reference_the_robot_has_no_room_for_does_not_keep_it_standing(still_r
 
 def test_without_a_stand_still_arc_the_window_still_chooses():
     """An even ``n_omega`` has no zero turn rate: no arc stands still, so the second choice of
-    ``still_reference_weight`` never applies (the window was built with it once and failed)."""
+    ``still_reference_weight`` never applies, and the window is built and chooses as ever."""
     d = DynamicWindow(DWAConfig(n_omega=16), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
     pose, none = np.array([5.0, 5.0, 0.0]), np.zeros((0, 2))
     d.maybe_replan(none, np.array([8.0, 5.0]), pose, 0.0)
