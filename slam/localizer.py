@@ -343,6 +343,7 @@ class LocalizerOutput:
     headings: list[tuple[Line, float]] = field(default_factory=list)  # (line, F0 axis) fused
     added: list[tuple[Line, int]] = field(default_factory=list)  # lines that made new walls
     candidates: list[Line] = field(default_factory=list)  # every line long enough for updates
+    echo_nis: list[float] = field(default_factory=list)  # of the single echoes fused
     settling: bool = False  # F0's corner is being measured: the robot must stand still
 
 
@@ -451,11 +452,12 @@ class Localizer:
             self._old_near.append(self.grid.near_occupied())
         n_glitches = len(self.odometry.glitches)
         ds_r, ds_l = self.odometry.update(wheel_angles)
+        echo_nis: list[float] = []
         if self.ekf is not None:
             self.ekf.predict(ds_r, ds_l)
             if self.echo_model is not None and self._settle is None and not self.lost:
                 cfg = self.cfg
-                fused, _ = self.ekf.update_echoes(
+                fused, nis = self.ekf.update_echoes(
                     ranges,
                     self.echo_model,
                     cfg.echo_gate,
@@ -465,7 +467,9 @@ class Localizer:
                     cfg.echo_floor_m,
                 )
                 self.echo_fused += len(fused)
+                echo_nis = nis.tolist()
         out = LocalizerOutput(self.odometry.pose.copy(), self.f0_known, None, None)
+        out.echo_nis = echo_nis
         for wheel, jump in self.odometry.glitches[n_glitches:]:
             side = ("left", "right")[wheel]
             text = f"{side} encoder jumped {jump:+.2f} rad in one reading: previous increment used"

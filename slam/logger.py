@@ -26,6 +26,7 @@ Entity layout of ``run.rrd`` (timelines ``step`` (sequence) and ``sim_time`` (se
     /metrics/goal_distance       distance to the current goal [m]
     /metrics/position_error      |EKF - truth| [m] and the 2-sigma bound (sqrt of 4 x trace)
     /metrics/nis                 normalised innovation squared of each line update
+    /metrics/echo_nis            ... of the single echoes fused, their mean per reading
     /metrics/nees                normalised estimation error squared against the truth
     /log                         events (steps, goals, F0 found, new walls, collisions)
 """
@@ -128,6 +129,7 @@ class _StepColumns:
         self.wheel: list[np.ndarray] = []
         self.goal: list[tuple[int, float, float]] = []  # (step, time, distance), finite only
         self.error: list[tuple[int, float, float, float, float]] = []  # step, t, err, bound, nees
+        self.echo: list[tuple[int, float, float]] = []  # (step, time, mean NIS of its echoes)
         self.estimate: list[tuple[np.ndarray, np.ndarray]] = []  # EKF pose and its ellipse
 
     def add(self, k, t, pose, hit, hits, wheel, goal_distance) -> None:
@@ -186,6 +188,13 @@ class _StepColumns:
                 indexes=_time_columns(rr, k, t),
                 columns=rr.Scalars.columns(scalars=np.array(d)),
             )
+        if self.echo:
+            k, t, nis = zip(*self.echo, strict=True)
+            rec.send_columns(
+                "metrics/echo_nis",
+                indexes=_time_columns(rr, k, t),
+                columns=rr.Scalars.columns(scalars=np.array(nis)),
+            )
         if self.error:
             k, t, err, bound, nees = (np.array(c) for c in zip(*self.error, strict=True))
             idx = _time_columns(rr, k, t)
@@ -239,6 +248,8 @@ class NullLogger:
     def estimate(self, pose_f0, cov_f0, true_f0, odom_f0) -> None: ...
 
     def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None: ...
+
+    def echoes(self, nis) -> None: ...
 
     def grid(self, grid) -> None: ...
 
@@ -405,6 +416,7 @@ class RerunLogger:
             static=True,
         )
         rec.log("metrics/nis", rr.SeriesLines(names=["NIS"]), static=True)
+        rec.log("metrics/echo_nis", rr.SeriesLines(names=["echo NIS (mean)"]), static=True)
         rec.log("metrics/nees", rr.SeriesLines(names=["NEES (3 dof)"]), static=True)
         self._extent = scene.f0_extent()
 
@@ -445,6 +457,10 @@ class RerunLogger:
             e[2] = math.remainder(e[2], 2 * math.pi)
             nees = float(e @ np.linalg.solve(cov_f0, e))
             self._columns.error.append((self._step_k, self._step_t, err, bound, nees))
+
+    def echoes(self, nis) -> None:
+        """The NIS of the single echoes the EKF fused at this reading (1 dof each)."""
+        self._columns.echo.append((self._step_k, self._step_t, float(np.mean(nis))))
 
     def lines(self, pose_f0, scan_base, lines_base, line_map, nis) -> None:
         """At a line extraction: the buffer points and the walls (in F0 by the estimate), and

@@ -552,6 +552,8 @@ def run(
         logger.step(true_f0, frame.sonar_ranges, command.wheels, command.goal_distance)
         if est.f0_known:
             logger.estimate(est.pose_f0, est.cov_f0, true_f0, odom_f0_now)
+            if est.echo_nis:
+                logger.echoes(est.echo_nis)
             if est.scan_base is not None:
                 logger.lines(est.pose_f0, est.scan_base, est.lines_base, localizer.ekf.map, est.nis)
         if stop is not None and stop():

@@ -101,6 +101,9 @@ def test_rrd_has_the_expected_entities_and_steps(small_run):
         "/metrics/position_error",
     ]:
         assert s[entity].temporal_rows >= 1, entity
+    # The echoes' NIS, one row per reading that fused any (each a mean over its echoes).
+    assert 1 <= s["/metrics/echo_nis"].temporal_rows < n
+    assert s["/metrics/echo_nis"].temporal_rows <= metrics["localisation"]["echo_updates"]
     assert any(p.startswith("/world/F0/ekf/path/c") for p in s)
     assert any(p.startswith("/world/F0/odometry/path/c") for p in s)
     # The grid as it grows (and once at the end), the pose graph, the optimised trajectory.
