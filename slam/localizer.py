@@ -356,21 +356,23 @@ class Localizer:
         cfg: LocalizerConfig,
         start_f0: np.ndarray | None = None,
         known_map: list[MapLine] | None = None,
-        sonar_range_m: float = math.inf,
+        sonar_range_m: float | None = None,
         dt: float | None = None,
         sonar: SonarConfig | None = None,
     ):
         """``start_f0``: the robot's start pose in F0 when it is known (no bootstrap); None to
         find F0 from a corner. ``known_map``: a fixed line map in F0 (it does not grow); None
         to start from the two F0 walls and grow. ``sonar_range_m``: the sonars' reach (a wall
-        beyond it is not waited for while F0's corner is measured). ``dt``: the reading
-        period [s], for the odometry's glitch test. ``sonar``: the ring's cone, for
-        ``echo_updates`` (None: the CoppeliaSim profile's)."""
+        beyond it is not waited for while F0's corner is measured; None: ``sonar``'s, or no
+        limit without it). ``dt``: the reading period [s], for the odometry's glitch test.
+        ``sonar``: the ring's cone, for ``echo_updates`` (None: the CoppeliaSim profile's)."""
         self.known_map = known_map
         self.robot = robot
         self.cfg = cfg
         self.odometry = Odometry(robot, cfg.odometry, np.zeros(3), dt=dt)
         self.buffer = ScanBuffer(cfg.scan, robot.sonar_xy, robot.sonar_yaw)
+        if sonar_range_m is None:
+            sonar_range_m = math.inf if sonar is None else sonar.range_max_m
         self.sonar_range_m = sonar_range_m
         self.echo_model: EchoModel | None = None
         if cfg.echo_updates:

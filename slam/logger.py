@@ -181,20 +181,14 @@ class _StepColumns:
                 indexes=idx,
                 columns=rr.Scalars.columns(scalars=wheel.ravel()).partition([wheel.shape[1]] * n),
             )
-        if self.goal:
-            k, t, d = zip(*self.goal, strict=True)
-            rec.send_columns(
-                "metrics/goal_distance",
-                indexes=_time_columns(rr, k, t),
-                columns=rr.Scalars.columns(scalars=np.array(d)),
-            )
-        if self.echo:
-            k, t, nis = zip(*self.echo, strict=True)
-            rec.send_columns(
-                "metrics/echo_nis",
-                indexes=_time_columns(rr, k, t),
-                columns=rr.Scalars.columns(scalars=np.array(nis)),
-            )
+        for entity, rows in (("metrics/goal_distance", self.goal), ("metrics/echo_nis", self.echo)):
+            if rows:
+                k, t, value = zip(*rows, strict=True)
+                rec.send_columns(
+                    entity,
+                    indexes=_time_columns(rr, k, t),
+                    columns=rr.Scalars.columns(scalars=np.array(value)),
+                )
         if self.error:
             k, t, err, bound, nees = (np.array(c) for c in zip(*self.error, strict=True))
             idx = _time_columns(rr, k, t)

@@ -390,13 +390,7 @@ def run(
         else None
     )
     localizer = Localizer(
-        cfg.robot,
-        cfg.localisation,
-        start_f0,
-        known_map,
-        cfg.sim.sonar.range_max_m,
-        sim.dt,
-        sonar=cfg.sim.sonar,
+        cfg.robot, cfg.localisation, start_f0, known_map, dt=sim.dt, sonar=cfg.sim.sonar
     )
     navigator = Navigator(
         prepared.tasks,
