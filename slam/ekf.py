@@ -16,9 +16,11 @@ inside the gates of two map lines is ambiguous and left out.
 
 A map wall is one face of a wall: it is seen only from the side it faces (the partition's two
 faces, 0.15 m apart, are two map lines and never stand in for each other). A wall added to the
-map during the run carries the (alpha, r) covariance it was added with; it is added to R at
+map during the run either carries the (alpha, r) covariance it was added with, added to R at
 each update (the filter does not keep the wall in its state, so this is the part of the wall's
-error it can still account for).
+error it can still account for), or, for a wall along an F0 axis (``add_wall_state``), has its
+distance r in the filter's state: EKF SLAM, the state then [x, y, theta, r_1, ..., r_n], each
+r correlated with the pose it was seen from and refined by every later look at it.
 
 Single echoes (``update_echoes``) are fused too, each reading, with the walls known exactly
 (the F0 walls, a known map): ``predict_echoes`` gives the range each sensor's cone would
@@ -56,6 +58,13 @@ class MapLine:
     t1: float | None = None
     facing: int = 1  # +1: seen from where r - p.n > 0 (the F0 origin's side); -1: the other
     cov: np.ndarray | None = None  # (alpha, r) covariance in F0; None: exact (the F0 walls)
+    state: int | None = None  # index of r in the filter's state (``LineEKF.add_wall_state``)
+
+    @property
+    def in_filter(self) -> bool:
+        """Whether the filter accounts for this wall's error exactly: it has none (the F0
+        walls, a known map) or it is in the filter's state."""
+        return self.cov is None or self.state is not None
 
     def seen_from(self, pose: np.ndarray) -> bool:
         """Whether this face of the wall looks towards ``pose``."""
@@ -96,8 +105,9 @@ def map_line_jacobian(pose: np.ndarray, m: MapLine) -> np.ndarray:
 
 
 def observation_cov(pose: np.ndarray, m: MapLine, obs: Line) -> np.ndarray:
-    """R of an observation of ``m``: the line's own covariance plus the map wall's."""
-    if m.cov is None:
+    """R of an observation of ``m``: the line's own covariance plus the map wall's (unless the
+    wall's error is in the filter's state)."""
+    if m.in_filter:
         return obs.cov
     J = map_line_jacobian(pose, m)
     return obs.cov + J @ m.cov @ J.T
@@ -146,27 +156,78 @@ class LineEKF:
 
     @property
     def pose(self) -> np.ndarray:
-        return self.kf.x[:, 0].copy()
+        return self.kf.x[:3, 0].copy()
 
     @property
     def cov(self) -> np.ndarray:
-        return self.kf.P.copy()
+        """The pose's covariance (3 x 3)."""
+        return self.kf.P[:3, :3].copy()
+
+    @property
+    def n_state(self) -> int:
+        return self.kf.x.shape[0]
 
     def predict(self, ds_r: float, ds_l: float) -> None:
         """Propagate with the wheel increments [m] (nonlinear model; filterpy's predict is
-        linear, so x and P are set directly, as its documentation suggests)."""
+        linear, so x and P are set directly, as its documentation suggests). Walls in the
+        state do not move: only the pose's rows of P change."""
         x2, F, Q = propagate(self.pose, ds_r, ds_l, self.track, self.offset, self.odometry)
-        self.kf.x = x2.reshape(3, 1)
-        self.kf.P = F @ self.kf.P @ F.T + Q
-        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        P = self.kf.P
+        Ppp = F @ P[:3, :3] @ F.T + Q
+        if P.shape[0] > 3:
+            P = P.copy()
+            P[:3, 3:] = F @ P[:3, 3:]
+            P[3:, :3] = P[:3, 3:].T
+        else:
+            P = np.empty((3, 3))
+        P[:3, :3] = 0.5 * (Ppp + Ppp.T)
+        x = self.kf.x.copy()
+        x[:3, 0] = x2
+        self.kf.x, self.kf.P = x, P
+
+    def add_wall_state(self, wall: MapLine, g_pose: np.ndarray, var_own: float) -> None:
+        """Add ``wall``, whose angle is exact (along an F0 axis), to the map with its distance
+        r in the state. ``g_pose`` (3,) is dr / d(pose) at the pose it was seen from (the
+        present one), ``var_own`` the part of r's variance that comes from the observation
+        itself: r is correlated with everything the pose is."""
+        n = self.n_state
+        P = self.kf.P
+        cross = np.asarray(g_pose, dtype=float) @ P[:3, :]
+        P2 = np.zeros((n + 1, n + 1))
+        P2[:n, :n] = P
+        P2[n, :n] = P2[:n, n] = cross
+        P2[n, n] = float(cross[:3] @ g_pose) + var_own
+        kf = ExtendedKalmanFilter(dim_x=n + 1, dim_z=2)
+        kf.x = np.vstack([self.kf.x, [[wall.r]]])
+        kf.P = P2
+        self.kf = kf
+        wall.state = n
+        self.map.append(wall)
+        self._sync_walls()
+
+    def _sync_walls(self) -> None:
+        """Write the state's wall distances and variances back to their map lines."""
+        x, P = self.kf.x, self.kf.P
+        for m in self.map:
+            if m.state is not None:
+                m.r = float(x[m.state, 0])
+                m.cov = np.array([[0.0, 0.0], [0.0, float(P[m.state, m.state])]])
+
+    def _full(self, H_pose: np.ndarray) -> np.ndarray:
+        """A Jacobian on the pose (m x 3) padded with zeros to the whole state."""
+        if self.n_state == 3:
+            return H_pose
+        H = np.zeros((H_pose.shape[0], self.n_state))
+        H[:, :3] = H_pose
+        return H
 
     def associate(self, lines: list[Line]) -> list[Match]:
         """Gated, one-to-one pairing of observed lines with map lines."""
         cands = []
         P = self.kf.P
-        x0, x1, th = self.kf.x[:, 0].tolist()
+        x0, x1, th = self.kf.x[:3, 0].tolist()
         ends: list[np.ndarray] | None = None  # observations' end points in F0, when needed
-        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P.tolist()
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = P[:3, :3].tolist()
         margin = self.extent_margin_m + 3.0 * math.sqrt(max(p00, p11))
         obs_cov = [(c[0][0], c[0][1], c[1][1]) for c in (o.cov.tolist() for o in lines)]
         for j, m in enumerate(self.map):
@@ -183,7 +244,11 @@ class LineEKF:
             s00 = p22
             s01 = sign * (ca * p02 + sa * p12)
             s11 = ca * ca * p00 + 2.0 * ca * sa * p01 + sa * sa * p11
-            if m.cov is not None:
+            if m.state is not None:  # H gains sign at r's column (d z_r / d r_W)
+                k = m.state
+                s01 -= sign * float(P[2, k])
+                s11 += float(P[k, k]) - 2.0 * (ca * float(P[0, k]) + sa * float(P[1, k]))
+            elif m.cov is not None:
                 c00, c01, c11 = float(m.cov[0, 0]), float(m.cov[0, 1]), float(m.cov[1, 1])
                 j10, j11 = sign * (x0 * sa - x1 * ca), sign
                 s00 += c00
@@ -194,7 +259,7 @@ class LineEKF:
                     # Only walls the observation overlaps (up to a margin that grows with the
                     # pose uncertainty): a chair's edge is not the far end of the partition.
                     if ends is None:
-                        ends = [_to_f0(self.kf.x[:, 0], o.endpoints()) for o in lines]
+                        ends = [_to_f0(self.kf.x[:3, 0], o.endpoints()) for o in lines]
                     t = m.along(ends[i])
                     if t.max() < m.t0 - margin or t.min() > m.t1 + margin:
                         continue
@@ -236,6 +301,9 @@ class LineEKF:
             # filterpy evaluates both at the prior state: predict the line once.
             prior = self.pose
             z_hat, H = predict_line(prior, m)
+            H = self._full(H)
+            if m.state is not None:  # d z_r / d r_W: -1 where the prediction was flipped
+                H[1, m.state] = -1.0 if m.r < prior[0] * math.cos(m.alpha) + prior[1] * math.sin(m.alpha) else 1.0
             z = np.array([[obs.alpha], [obs.r]])
             self.kf.update(
                 z,
@@ -250,6 +318,7 @@ class LineEKF:
             if m.t0 is not None:  # the wall is now known to reach as far as this observation
                 t = m.along(_to_f0(self.pose, obs.endpoints()))
                 m.t0, m.t1 = min(m.t0, float(t.min())), max(m.t1, float(t.max()))
+            self._sync_walls()
         return done
 
     def update_heading(
@@ -263,7 +332,7 @@ class LineEKF:
         done = []
         for i, obs in enumerate(lines):
             axis = round((obs.alpha + self.pose[2]) / (math.pi / 2)) * (math.pi / 2)
-            H = np.array([[0.0, 0.0, -1.0]])
+            H = self._full(np.array([[0.0, 0.0, -1.0]]))
             R = obs.cov[:1, :1]
             v = wrap_angle(obs.alpha - (axis - self.pose[2]))
             S = float((H @ self.kf.P @ H.T + R)[0, 0])
@@ -278,6 +347,8 @@ class LineEKF:
             )
             self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
             done.append((i, v * v / S, axis))
+        if done:
+            self._sync_walls()
         return done
 
     def update_echoes(
@@ -301,7 +372,7 @@ class LineEKF:
         is left out: the walls' own error (the practical's F0 lies 3 mm outside the advRob
         walls' faces) and the sensor's unmodelled ones do not average away over thousands of
         echoes. Returns the sensors fused and their NIS."""
-        walls = [w for w in self.map if w.cov is None or not exact_walls_only]
+        walls = [w for w in self.map if w.in_filter or not exact_walls_only]
         have = np.isfinite(ranges)
         if not walls or not have.any():
             return np.zeros(0, dtype=int), np.zeros(0)
@@ -318,7 +389,12 @@ class LineEKF:
             return np.zeros(0, dtype=int), np.zeros(0)
         i = np.flatnonzero(use)
         j = j[i]
-        H = np.column_stack([pred.d_x[i, j], pred.d_y[i, j], pred.d_theta[i, j]])
+        H = self._full(np.column_stack([pred.d_x[i, j], pred.d_y[i, j], pred.d_theta[i, j]]))
+        for k, jk in enumerate(j):
+            w = walls[jk]
+            if w.state is not None:
+                # Moving the wall along its normal is moving the robot the other way.
+                H[k, w.state] = -(H[k, 0] * math.cos(w.alpha) + H[k, 1] * math.sin(w.alpha))
         # One scalar update per echo, all linearised at the prior (as one stacked update would
         # be, which this equals when none is left out), so that the floor and the gate see the
         # covariance the echoes before left. Written out on the filter's x and P, as
@@ -344,8 +420,9 @@ class LineEKF:
             nis.append(v * v / s)
         if fused:
             x[2] = wrap_angle(float(x[2]))
-            self.kf.x = x.reshape(3, 1)
+            self.kf.x = x.reshape(-1, 1)
             self.kf.P = 0.5 * (P + P.T)
+            self._sync_walls()
         return np.array(fused, dtype=int), np.array(nis)
 
     def update_position(self, z: np.ndarray, cov: np.ndarray, gate: float) -> float | None:
@@ -354,11 +431,11 @@ class LineEKF:
         it failed the gate ``gate`` (chi-square with as many degrees of freedom)."""
         z = np.asarray(z, dtype=float)
         m = len(z)
-        H = np.eye(3)[:m]
+        H = np.eye(self.n_state)[:m]
         v = z - self.pose[:m]
         if m == 3:
             v[2] = wrap_angle(float(v[2]))
-        S = H @ self.kf.P @ H.T + cov
+        S = self.kf.P[:m, :m] + cov
         d2 = float(v @ np.linalg.solve(S, v))
         if d2 > gate:
             return None
@@ -371,6 +448,7 @@ class LineEKF:
 
         self.kf.update(z.reshape(m, 1), lambda x: H, lambda x: H @ x, R=cov, residual=residual)
         self.kf.x[2, 0] = wrap_angle(float(self.kf.x[2, 0]))
+        self._sync_walls()
         return d2
 
     def relocalise_position(self, z: np.ndarray, cov: np.ndarray) -> None:
@@ -378,22 +456,22 @@ class LineEKF:
         with covariance ``cov``: the estimate jumps there and takes its covariance; given a
         position only, the heading and its variance are kept, their correlation dropped."""
         z = np.asarray(z, dtype=float)
-        if len(z) == 3:
-            self.kf.x[:, 0] = [z[0], z[1], wrap_angle(float(z[2]))]
-            self.kf.P = np.array(cov, dtype=float)
-            return
-        self.kf.x[:2, 0] = z
-        P = np.zeros((3, 3))
-        P[:2, :2] = cov
-        P[2, 2] = self.kf.P[2, 2]
-        self.kf.P = P
+        m = len(z)
+        x = self.kf.x.copy()
+        x[:m, 0] = z
+        x[2, 0] = wrap_angle(float(x[2, 0]))
+        # The measured part is independent of the rest (heading and walls keep theirs).
+        P = self.kf.P.copy()
+        P[:m, :], P[:, :m] = 0.0, 0.0
+        P[:m, :m] = cov
+        self.kf.x, self.kf.P = x, P
 
     def relocalise_heading(self, heading: float, var_heading: float) -> None:
         """Take the heading from a trusted measurement (variance ``var_heading``); the
         position and its covariance are kept, the correlations dropped."""
         self.kf.x[2, 0] = wrap_angle(heading)
-        P = np.zeros((3, 3))
-        P[:2, :2] = self.kf.P[:2, :2]
+        P = self.kf.P.copy()
+        P[2, :], P[:, 2] = 0.0, 0.0
         P[2, 2] = var_heading
         self.kf.P = P
 

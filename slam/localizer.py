@@ -182,6 +182,12 @@ class LocalizerConfig(StrictModel):
     map_add_min_points: int = Field(60, ge=2)
     map_add_min_length_m: float = Field(1.5, gt=0)
     map_snap_deg: float = Field(4.0, ge=0, description="snap new walls to the F0 axes within")
+    wall_states: bool = Field(
+        True,
+        description="EKF SLAM: a new wall along an F0 axis has its distance in the filter's "
+        "state, correlated with the pose, refined by each later look; its echoes are fused "
+        "like the F0 walls' (else its covariance is added to R and its echoes are not used)",
+    )
     map_axis_aligned_only: bool = Field(
         True, description="add only walls that snap to the F0 axes (an orthogonal building)"
     )
@@ -379,6 +385,7 @@ class Localizer:
             sonar = SonarConfig() if sonar is None else sonar
             self.echo_model = EchoModel.of_ring(robot, sonar, cfg.echo_sigma_m)
         self.echo_fused = 0  # echoes fused (echo_updates)
+        self.walls_added = 0  # walls the line map gained (_grow_map)
         self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
         self._settle: _Settle | None = None  # F0's corner, being measured standing still
         self.ekf: LineEKF | None = None
@@ -438,6 +445,11 @@ class Localizer:
                 t = m.along(geo.transform_points(pose_f0, wall.endpoints()))
                 m.t0, m.t1 = float(t.min()), float(t.max())
         self.f0_from_odom = geo.compose(pose_f0, geo.inverse(self.odometry.pose))
+
+    @property
+    def walls_in_state(self) -> int:
+        """Map walls whose distance is in the filter's state (``wall_states``)."""
+        return 0 if self.ekf is None else sum(m.state is not None for m in self.ekf.map)
 
     def odom_to_f0(self, odom_poses: np.ndarray) -> np.ndarray:
         """Odometry-frame poses (N, 3) in F0 (once F0 is known)."""
@@ -535,7 +547,7 @@ class Localizer:
         if self.echo_model is not None and not self.cfg.echo_lines:
             # Their returns were fused as echoes already.
             exact_only = self.cfg.echo_exact_walls_only
-            skip = {j for j, w in enumerate(self.ekf.map) if w.cov is None or not exact_only}
+            skip = {j for j, w in enumerate(self.ekf.map) if w.in_filter or not exact_only}
         fused = self.ekf.update(lines, skip)
         out.nis = [nis for _, nis in fused]
         out.fused = [(lines[m.observation], m.map_index) for m, _ in fused]
@@ -911,7 +923,7 @@ class Localizer:
         for ln in lines:
             if ln.n_points < cfg.map_add_min_points or ln.length < cfg.map_add_min_length_m:
                 continue
-            wall = wall_in_f0(ln, pose, P)
+            wall, J_pose, J_line = wall_in_f0(ln, pose, P, jacobians=True)
             if any(
                 m.facing == wall.facing
                 and abs(geo.wrap_angle(wall.alpha - m.alpha)) < math.radians(10)
@@ -924,11 +936,16 @@ class Localizer:
             if cfg.map_axis_aligned_only and not snaps:
                 continue
             if snaps:
-                wall = snap_wall(wall, snapped)
+                wall, J_snap = snap_wall(wall, snapped, jacobian=True)
             wall.name = f"wall {len(self.ekf.map) + 1}"
             t = wall.along(geo.transform_points(pose, ln.endpoints()))
             wall.t0, wall.t1 = float(t.min()), float(t.max())
-            self.ekf.map.append(wall)
+            if snaps and cfg.wall_states:
+                g_line = (J_snap @ J_line)[1]
+                self.ekf.add_wall_state(wall, (J_snap @ J_pose)[1], float(g_line @ ln.cov @ g_line))
+            else:
+                self.ekf.map.append(wall)
+            self.walls_added += 1
             out.added.append((ln, len(self.ekf.map) - 1))
             out.events.append(
                 (
@@ -999,31 +1016,38 @@ def scene_line_map(scene: CompiledScene, min_length_m: float) -> list[MapLine]:
     return walls
 
 
-def wall_in_f0(line: Line, pose: np.ndarray, pose_cov: np.ndarray) -> MapLine:
+def wall_in_f0(line: Line, pose: np.ndarray, pose_cov: np.ndarray, jacobians: bool = False):
     """A line seen from ``pose`` (base frame) as a map wall in F0, with the covariance of its
-    (alpha, r) from the line's and the pose's, and the side it faces (the robot's)."""
+    (alpha, r) from the line's and the pose's, and the side it faces (the robot's). With
+    ``jacobians`` also d(alpha, r) / d(pose) (2 x 3) and d(alpha, r) / d(line) (2 x 2)."""
     alpha = line.alpha + pose[2]
     ca, sa = math.cos(alpha), math.sin(alpha)
     r = line.r + pose[0] * ca + pose[1] * sa
     u = -pose[0] * sa + pose[1] * ca  # dr / dalpha
     J_pose = np.array([[0.0, 0.0, 1.0], [ca, sa, u]])
     J_line = np.array([[1.0, 0.0], [u, 1.0]])
-    cov = J_pose @ pose_cov @ J_pose.T + J_line @ line.cov @ J_line.T
     facing = 1
     if r < 0:
         alpha, r, facing = alpha + math.pi, -r, -1
-        cov = np.diag([1.0, -1.0]) @ cov @ np.diag([1.0, -1.0])
-    return MapLine(geo.wrap_angle(alpha), r, facing=facing, cov=cov)
+        J_pose, J_line = _FLIP @ J_pose, _FLIP @ J_line
+    cov = J_pose @ pose_cov @ J_pose.T + J_line @ line.cov @ J_line.T
+    wall = MapLine(geo.wrap_angle(alpha), r, facing=facing, cov=cov)
+    return (wall, J_pose, J_line) if jacobians else wall
 
 
-def snap_wall(wall: MapLine, axis: float) -> MapLine:
+_FLIP = np.diag([1.0, -1.0])  # (alpha, r) -> (alpha + pi, -r), to first order
+
+
+def snap_wall(wall: MapLine, axis: float, jacobian: bool = False):
     """``wall`` turned to the direction ``axis`` about the foot of its normal (indoor walls are
-    orthogonal): its angle becomes exact and its r follows the foot."""
+    orthogonal): its angle becomes exact and its r follows the foot. With ``jacobian`` also
+    d(alpha, r)_snapped / d(alpha, r) (2 x 2)."""
     d = wall.alpha - axis
     r = wall.r * math.cos(d)
     J = np.array([[0.0, 0.0], [-wall.r * math.sin(d), math.cos(d)]])
-    cov = J @ wall.cov @ J.T
     alpha, facing = geo.wrap_angle(axis), wall.facing
     if r < 0:
         alpha, r, facing = geo.wrap_angle(axis + math.pi), -r, -facing
-    return MapLine(alpha, r, facing=facing, cov=cov)
+        J = _FLIP @ J
+    snapped = MapLine(alpha, r, facing=facing, cov=J @ wall.cov @ J.T)
+    return (snapped, J) if jacobian else snapped

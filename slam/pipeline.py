@@ -80,6 +80,8 @@ class RunResult:
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     echo_updates: int = 0  # single echoes fused (localisation.echo_updates)
+    map_walls: int = 0  # walls the line map gained during the run
+    walls_in_state: int = 0  # ... of them in the filter's state (localisation.wall_states)
     heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
     encoder_glitches: int = 0  # encoder increments the odometry refused (faster than the wheel)
     lost_alarms: int = 0  # losses the navigator's scene check declared
@@ -134,6 +136,8 @@ class RunResult:
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
             out["echo_updates"] = self.echo_updates
+            out["map_walls_added"] = self.map_walls
+            out["walls_in_state"] = self.walls_in_state
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
             out["place_fixes_refused"] = self.door_fixes.get("refused", 0)
@@ -613,6 +617,8 @@ def run(
         door_fixes=door_fixes,
         divergences=localizer.divergences,
         echo_updates=localizer.echo_fused,
+        map_walls=localizer.walls_added,
+        walls_in_state=localizer.walls_in_state,
         heading_relocalisations=localizer.heading_relocalisations,
         encoder_glitches=len(localizer.odometry.glitches),
         lost_alarms=localizer.lost_alarms,

@@ -449,7 +449,9 @@ def test_a_line_of_old_returns_only_is_not_fused_again(robot, small_room):
     information is in the filter already; with ``update_min_new_points`` 1 it is not fused
     again, with 0 it is, every extraction, and the variance across it shrinks on nothing new
     (tour seed 34 with the drive's own odometry noise: one grown wall's line of the same 104
-    returns fused three times, the heading 5.7 deg off with a sigma of 0.5 deg)."""
+    returns fused three times, the heading 5.7 deg off with a sigma of 0.5 deg). The west wall
+    stays out of the filter's state (``wall_states`` off): in it, each repeated look would shrink
+    the wall's variance with the pose's, and the pose's alone says less."""
     from sim.simulator import Simulator
     from slam.config import RunConfig
 
@@ -460,7 +462,8 @@ def test_a_line_of_old_returns_only_is_not_fused_again(robot, small_room):
     for need in (1, 0):
         sim = Simulator(small_room, robot, RunConfig().sim, np.random.default_rng(0), start)
         frame = sim.reset()
-        loc = Localizer(robot, LocalizerConfig(update_min_new_points=need), geo.compose(w2f, start))
+        cfg = LocalizerConfig(update_min_new_points=need, wall_states=False)
+        loc = Localizer(robot, cfg, geo.compose(w2f, start))
         west, echoes = [], 0
         for k in range(290):
             ranges = frame.sonar_ranges.copy()
