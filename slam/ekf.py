@@ -302,8 +302,10 @@ class LineEKF:
             prior = self.pose
             z_hat, H = predict_line(prior, m)
             H = self._full(H)
-            if m.state is not None:  # d z_r / d r_W: -1 where the prediction was flipped
-                H[1, m.state] = -1.0 if m.r < prior[0] * math.cos(m.alpha) + prior[1] * math.sin(m.alpha) else 1.0
+            if m.state is not None:
+                # d z_r / d r_W: 1, or -1 where the prediction was flipped (behind the line)
+                behind = m.r < prior[0] * math.cos(m.alpha) + prior[1] * math.sin(m.alpha)
+                H[1, m.state] = -1.0 if behind else 1.0
             z = np.array([[obs.alpha], [obs.r]])
             self.kf.update(
                 z,
