@@ -174,13 +174,14 @@ class LineEKF:
         x2, F, Q = propagate(self.pose, ds_r, ds_l, self.track, self.offset, self.odometry)
         P = self.kf.P
         Ppp = F @ P[:3, :3] @ F.T + Q
-        if P.shape[0] > 3:
-            P = P.copy()
-            P[:3, 3:] = F @ P[:3, 3:]
-            P[3:, :3] = P[:3, 3:].T
-        else:
-            P = np.empty((3, 3))
-        P[:3, :3] = 0.5 * (Ppp + Ppp.T)
+        Ppp = 0.5 * (Ppp + Ppp.T)
+        if P.shape[0] == 3:
+            self.kf.x, self.kf.P = x2.reshape(3, 1), Ppp
+            return
+        P = P.copy()
+        P[:3, :3] = Ppp
+        P[:3, 3:] = F @ P[:3, 3:]
+        P[3:, :3] = P[:3, 3:].T
         x = self.kf.x.copy()
         x[:3, 0] = x2
         self.kf.x, self.kf.P = x, P
