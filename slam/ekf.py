@@ -208,6 +208,8 @@ class LineEKF:
 
     def _sync_walls(self) -> None:
         """Write the state's wall distances and variances back to their map lines."""
+        if self.n_state == 3:
+            return
         x, P = self.kf.x, self.kf.P
         for m in self.map:
             if m.state is not None:
@@ -393,11 +395,12 @@ class LineEKF:
         i = np.flatnonzero(use)
         j = j[i]
         H = self._full(np.column_stack([pred.d_x[i, j], pred.d_y[i, j], pred.d_theta[i, j]]))
-        for k, jk in enumerate(j):
-            w = walls[jk]
-            if w.state is not None:
-                # Moving the wall along its normal is moving the robot the other way.
-                H[k, w.state] = -(H[k, 0] * math.cos(w.alpha) + H[k, 1] * math.sin(w.alpha))
+        if self.n_state > 3:
+            for k, jk in enumerate(j):
+                w = walls[jk]
+                if w.state is not None:
+                    # Moving the wall along its normal is moving the robot the other way.
+                    H[k, w.state] = -(H[k, 0] * math.cos(w.alpha) + H[k, 1] * math.sin(w.alpha))
         # One scalar update per echo, all linearised at the prior (as one stacked update would
         # be, which this equals when none is left out), so that the floor and the gate see the
         # covariance the echoes before left. Written out on the filter's x and P, as

@@ -80,7 +80,7 @@ class RunResult:
     door_fixes: dict = field(default_factory=dict)  # fused / relocalised
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     echo_updates: int = 0  # single echoes fused (localisation.echo_updates)
-    map_walls: int = 0  # walls the line map gained during the run
+    map_walls_added: int = 0  # walls the line map gained during the run
     walls_in_state: int = 0  # ... of them in the filter's state (localisation.wall_states)
     heading_relocalisations: int = 0  # ... and the map match re-localised it (heading, position)
     encoder_glitches: int = 0  # encoder increments the odometry refused (faster than the wheel)
@@ -136,7 +136,7 @@ class RunResult:
             out["nis_mean"] = float(np.mean(self.nis)) if self.nis else math.nan
             out["line_updates"] = len(self.nis)
             out["echo_updates"] = self.echo_updates
-            out["map_walls_added"] = self.map_walls
+            out["map_walls_added"] = self.map_walls_added
             out["walls_in_state"] = self.walls_in_state
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
@@ -617,7 +617,7 @@ def run(
         door_fixes=door_fixes,
         divergences=localizer.divergences,
         echo_updates=localizer.echo_fused,
-        map_walls=localizer.walls_added,
+        map_walls_added=localizer.walls_added,
         walls_in_state=localizer.walls_in_state,
         heading_relocalisations=localizer.heading_relocalisations,
         encoder_glitches=len(localizer.odometry.glitches),

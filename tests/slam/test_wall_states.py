@@ -116,3 +116,26 @@ def test_relocalising_keeps_the_walls_and_drops_their_link_to_the_pose(robot):
     assert np.all(np.linalg.eigvalsh(P) > 0)
     ekf.relocalise_heading(0.1, 1e-4)
     assert np.all(np.linalg.eigvalsh(ekf.kf.P) > 0) and math.isclose(ekf.kf.P[3, 3], var)
+
+
+def test_the_tour_estimates_the_wall_it_adds():
+    """Tour seed 3 adds the south face of the cabinet before the partition (F0 y = 0.615 m,
+    x 5.2-6.4 m) to the map, in the filter's state; at the end its r is where the face is,
+    within its claimed sigma (measured: 0.615 m, sigma 1.6 cm)."""
+    from slam import pipeline
+    from slam.config import RunConfig
+    from slam.logger import NullLogger
+
+    class KeepMap(NullLogger):
+        def lines(self, pose, scan, lines, line_map, nis):
+            self.line_map = line_map
+
+    keep = KeepMap()
+    result = pipeline.run(RunConfig(seed=3), logger=keep)
+    loc = result.metrics()["localisation"]
+    assert loc["walls_in_state"] == loc["map_walls_added"] >= 1
+    walls = [m for m in keep.line_map if m.state is not None]
+    face = min(walls, key=lambda m: abs(m.r - 0.615))
+    assert math.isclose(face.alpha, math.pi / 2) and face.cov[0, 0] == 0.0
+    assert abs(face.r - 0.615) < 3.0 * math.sqrt(face.cov[1, 1])
+    assert result.collisions == 0
