@@ -14,7 +14,6 @@ localisation:
   update_min_new_points: 0
   lost_fix_adopt: false
   echo_updates: false     # the default until the sixteenth session
-  wall_states: false      # ... until the seventeenth
 navigation:
   dwa:
     navfn_free_robot: true

@@ -183,7 +183,7 @@ class LocalizerConfig(StrictModel):
     map_add_min_length_m: float = Field(1.5, gt=0)
     map_snap_deg: float = Field(4.0, ge=0, description="snap new walls to the F0 axes within")
     wall_states: bool = Field(
-        True,
+        False,
         description="EKF SLAM: a new wall along an F0 axis has its distance in the filter's "
         "state, correlated with the pose, refined by each later look; its echoes are fused "
         "like the F0 walls' (else its covariance is added to R and its echoes are not used)",

@@ -119,9 +119,9 @@ def test_relocalising_keeps_the_walls_and_drops_their_link_to_the_pose(robot):
 
 
 def test_the_tour_estimates_the_wall_it_adds():
-    """Tour seed 3 adds the south face of the cabinet before the partition (F0 y = 0.615 m,
-    x 5.2-6.4 m) to the map, in the filter's state; at the end its r is where the face is,
-    within its claimed sigma (measured: 0.615 m, sigma 1.6 cm)."""
+    """With ``wall_states``, tour seed 3 adds the south face of the cabinet before the
+    partition (F0 y = 0.615 m, x 5.2-6.4 m) to the map, in the filter's state; at the end its
+    r is where the face is, within its claimed sigma (measured: 0.615 m, sigma 1.6 cm)."""
     from slam import pipeline
     from slam.config import RunConfig
     from slam.logger import NullLogger
@@ -131,7 +131,7 @@ def test_the_tour_estimates_the_wall_it_adds():
             self.line_map = line_map
 
     keep = KeepMap()
-    result = pipeline.run(RunConfig(seed=3), logger=keep)
+    result = pipeline.run(RunConfig(seed=3, localisation={"wall_states": True}), logger=keep)
     loc = result.metrics()["localisation"]
     assert loc["walls_in_state"] == loc["map_walls_added"] >= 1
     walls = [m for m in keep.line_map if m.state is not None]

@@ -1,0 +1,10 @@
+# EKF SLAM for the walls the map gains (docs/localisation.md, first bullet): each new wall
+# along an F0 axis has its distance in the filter's state, correlated with the pose.
+# python -m slam.run --config configs/wall_states.yaml. Against the default (EKF-driven tours,
+# seeds 0-19 / 20-39): final heading 1.0 / 1.6 deg median (2.2 / 1.8), EKF 0.049 / 0.058 m
+# (0.048 / 0.060), NEES 2.91 / 2.97; the 100-seed sweep 1.48 deg (1.61), 0.058 m (0.059);
+# the faults of seeds 0-19 as with the default. But the 20-tour mission on seed 0 (make bench)
+# is lost at 1,610 s for good: 122/180 goals, 5 collisions (the default: 180/180, 0), so it
+# is not the default.
+localisation:
+  wall_states: true
