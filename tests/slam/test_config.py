@@ -52,6 +52,11 @@ def test_the_shipped_configs_load(path):
         assert loc.update_min_new_points == 0 and not loc.lost_fix_adopt
         assert nav.dwa.navfn_free_robot and not nav.stuck_place_fix and nav.lost_fix_rings == 0
         assert nav.lost_fix_search_deg == 35.0
+    elif path.stem == "wall_states":  # an option of the filter, nothing else
+        assert cfg.localisation.wall_states and not load_config(None).localisation.wall_states
+        assert cfg.model_copy(update={"localisation": load_config(None).localisation}) == (
+            load_config(None)
+        )
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 
