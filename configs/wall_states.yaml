@@ -3,8 +3,9 @@
 # python -m slam.run --config configs/wall_states.yaml. Against the default (EKF-driven tours,
 # seeds 0-19 / 20-39): final heading 1.0 / 1.6 deg median (2.2 / 1.8), EKF 0.049 / 0.058 m
 # (0.048 / 0.060), NEES 2.91 / 2.97; the 100-seed sweep 1.48 deg (1.61), 0.058 m (0.059);
-# the faults of seeds 0-19 as with the default. But the 20-tour mission on seed 0 (make bench)
-# is lost at 1,610 s for good: 122/180 goals, 5 collisions (the default: 180/180, 0), so it
-# is not the default.
+# the faults of seeds 0-19 as with the default. But the 20-tour mission (make bench) fails
+# with it: seed 0 lost at 1,610 s for good, 122/180 goals, 5 collisions; seed 1 152/180, 3;
+# seed 2 51/180, 0 (the default: 180/180, 0; 180/180, 0; 179/180, 2), so it is not the
+# default.
 localisation:
   wall_states: true
