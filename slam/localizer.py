@@ -186,7 +186,8 @@ class LocalizerConfig(StrictModel):
         False,
         description="EKF SLAM: a new wall along an F0 axis has its distance in the filter's "
         "state, correlated with the pose, refined by each later look; its echoes are fused "
-        "like the F0 walls' (else its covariance is added to R and its echoes are not used)",
+        "like the F0 walls' (else its covariance is added to R and its echoes are not used). "
+        "Off by default: 20 tours in a row fail with it (docs/localisation.md)",
     )
     map_axis_aligned_only: bool = Field(
         True, description="add only walls that snap to the F0 axes (an orthogonal building)"
