@@ -386,7 +386,6 @@ class Localizer:
             sonar = SonarConfig() if sonar is None else sonar
             self.echo_model = EchoModel.of_ring(robot, sonar, cfg.echo_sigma_m)
         self.echo_fused = 0  # echoes fused (echo_updates)
-        self.walls_added = 0  # walls the line map gained (_grow_map)
         self._pairs = parallel_pairs(robot.sonar_xy, robot.sonar_yaw)
         self._settle: _Settle | None = None  # F0's corner, being measured standing still
         self.ekf: LineEKF | None = None
@@ -446,6 +445,12 @@ class Localizer:
                 t = m.along(geo.transform_points(pose_f0, wall.endpoints()))
                 m.t0, m.t1 = float(t.min()), float(t.max())
         self.f0_from_odom = geo.compose(pose_f0, geo.inverse(self.odometry.pose))
+
+    @property
+    def walls_added(self) -> int:
+        """Walls the line map gained during the run (``_grow_map``): those with a covariance
+        (the F0 walls and a known map's have none)."""
+        return 0 if self.ekf is None else sum(m.cov is not None for m in self.ekf.map)
 
     @property
     def walls_in_state(self) -> int:
@@ -946,7 +951,6 @@ class Localizer:
                 self.ekf.add_wall_state(wall, (J_snap @ J_pose)[1], float(g_line @ ln.cov @ g_line))
             else:
                 self.ekf.map.append(wall)
-            self.walls_added += 1
             out.added.append((ln, len(self.ekf.map) - 1))
             out.events.append(
                 (
@@ -1017,6 +1021,9 @@ def scene_line_map(scene: CompiledScene, min_length_m: float) -> list[MapLine]:
     return walls
 
 
+_FLIP = np.diag([1.0, -1.0])  # (alpha, r) -> (alpha + pi, -r), to first order
+
+
 def wall_in_f0(line: Line, pose: np.ndarray, pose_cov: np.ndarray, jacobians: bool = False):
     """A line seen from ``pose`` (base frame) as a map wall in F0, with the covariance of its
     (alpha, r) from the line's and the pose's, and the side it faces (the robot's). With
@@ -1034,9 +1041,6 @@ def wall_in_f0(line: Line, pose: np.ndarray, pose_cov: np.ndarray, jacobians: bo
     cov = J_pose @ pose_cov @ J_pose.T + J_line @ line.cov @ J_line.T
     wall = MapLine(geo.wrap_angle(alpha), r, facing=facing, cov=cov)
     return (wall, J_pose, J_line) if jacobians else wall
-
-
-_FLIP = np.diag([1.0, -1.0])  # (alpha, r) -> (alpha + pi, -r), to first order
 
 
 def snap_wall(wall: MapLine, axis: float, jacobian: bool = False):
