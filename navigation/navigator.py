@@ -247,7 +247,7 @@ class StepOutcome:
 
     name: str
     kind: str  # goal | door | scan | wall_follow
-    status: str = "pending"  # pending | active | reached | timeout | failed
+    status: str = "pending"  # pending | active | reached | timeout | failed | skipped
     t_start: float = math.nan
     t_end: float = math.nan
     final_distance_m: float = math.nan
@@ -519,6 +519,23 @@ class Navigator:
             return
         task, out = self.tasks[self.index], self.outcomes[self.index]
         out.status, out.t_start = "active", t
+        beyond = self._next_goal_beyond(task, pose) if task.kind == "door" else None
+        if beyond is not None and not beyond[1]:
+            # A step given up before (a goal beyond the door, or the door itself) can leave
+            # the robot on the far side already: crossing would take it away from the goal,
+            # and every later door step would flip it to the wrong side again.
+            out.status, out.t_end = "skipped", t
+            events.append(
+                Event(
+                    t,
+                    "door_skipped",
+                    f"step {self.index + 1}/{len(self.tasks)}: door '{task.name}' skipped: "
+                    f"the robot is on the side of the next goal '{beyond[0]}' already",
+                    "WARN",
+                )
+            )
+            self._start(t, pose, ranges, events)
+            return
         self._reset_progress(t)
         if task.kind == "goal":
             self.posture.set_goal(task.pose, task.tol_m, task.tol_deg)
@@ -559,6 +576,20 @@ class Navigator:
                 f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}'",
             )
         )
+
+    def _next_goal_beyond(self, door: Task, pose: np.ndarray) -> tuple[str, bool] | None:
+        """The goal the door step ``door`` leads to (the next goal step, if no other door step
+        comes first) and whether it lies beyond the doorway from ``pose``; None when there is no
+        such goal or the robot stands within the wall's depth of the opening."""
+        for task in self.tasks[self.index + 1 :]:
+            if task.kind == "door":
+                return None
+            if task.kind == "goal":
+                center, normal = door_frame(door.door.opening, pose[:2])
+                if float(normal @ (center - pose[:2])) < 0.5 * door.door.depth:
+                    return None
+                return task.name, float(normal @ (task.pose[:2] - center)) > 0
+        return None
 
     def _finish(
         self, t: float, status: str, text: str, events: list[Event], level: str = "INFO"

@@ -69,6 +69,22 @@ def test_doorway_of_077_m_is_crossed():
     assert inside.any() and np.max(np.abs(world[inside, 0] - 4.385)) < 0.06
 
 
+def test_a_door_step_is_skipped_when_the_robot_is_on_the_next_goals_side():
+    """After a step given up, a door step may find the robot where the next goal is already:
+    crossing would take it away (and flip every later door step to the wrong side)."""
+    cfg = _cfg("dwa")
+    scene = pipeline.prepare(cfg).scene
+    door = scene.scene.doorway("north_door")
+    opening = scene.world_to_f0(np.array([[*p, 0.0] for p in door.opening]))[:, :2]
+    from navigation.navigator import Doorway
+
+    crossing = Task("door", "north_door", door=Doorway("north_door", opening, door.depth))
+    result = _run(cfg, [crossing, _goal("before_door", cfg)], [1.0, 2.0, 0.0])
+    assert [o.status for o in result.outcomes] == ["skipped", "reached"]
+    assert result.collisions == 0
+    assert np.max(scene.f0_to_world(result.truth_f0)[:, 1]) < 3.9  # never in the doorway
+
+
 def test_stuck_is_detected_and_escaped():
     cfg = _cfg("braitenberg", stuck_s=4.0, max_escapes=1)
     # The goal lies outside, behind the north wall: Braitenberg and the goal pull balance out.
