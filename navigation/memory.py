@@ -6,7 +6,10 @@ the measured range); the arc is sampled at a few bearings and the cells it touch
 with the time. Obstacles are the cells stamped within the last ``horizon_s`` (with
 ``min_hits`` 2, by two readings less than ``confirm_s`` apart: a false echo is no obstacle).
 Nothing is ever cleared by a missing echo, because a smooth surface seen at more than 45 deg
-incidence gives no echo although it is there.
+incidence gives no echo although it is there. Within one reading, though, the part of an arc
+that a neighbouring sonar sees through is not stamped (``trim_cone_deg``): a wall echoes in
+the part of a cone nearest its normal, so the part a silent neighbour covers is the far side
+of the arc, and the arcs' ends smeared edges into the robot's way.
 
 The grid lives in the frame of the poses it is given (the room frame F0 for the pipeline).
 """
@@ -33,7 +36,13 @@ class EchoMemory:
         arc_samples: int = 5,
         min_hits: int = 1,
         confirm_s: float = 0.5,
+        trim_cone_deg: float = 0.0,
+        trim_range_m: float = 1.0,
+        trim_margin_m: float = 0.05,
     ):
+        """``trim_cone_deg`` > 0: an arc sample inside another sonar's cone (this half-angle)
+        that the other sonar sees through (no echo within ``trim_range_m``, or one more than
+        ``trim_margin_m`` beyond the sample) is not stamped, unless that leaves no sample."""
         xmin, xmax, ymin, ymax = extent
         self.origin = np.array([xmin, ymin], dtype=float)
         self.cell = cell_m
@@ -49,6 +58,7 @@ class EchoMemory:
         self._sonar_yaw = np.asarray(sonar_yaw, dtype=float)
         half = math.radians(arc_half_angle_deg)
         self._arc = np.linspace(-half, half, arc_samples) if arc_samples > 1 else np.zeros(1)
+        self._trim = (math.radians(trim_cone_deg), trim_range_m, trim_margin_m)
 
     def add(self, pose: np.ndarray, ranges: np.ndarray, t: float) -> None:
         """Stamp the cells under the echo arcs of one reading taken at ``pose`` at time ``t``."""
@@ -65,6 +75,7 @@ class EchoMemory:
             self.cell,
             t,
             self.confirm_s,
+            *self._trim,
         )
 
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
@@ -91,20 +102,66 @@ class EchoMemory:
 
 
 @numba.njit(cache=True, nogil=True)
-def _stamp(stamp, confirmed, pose, ranges, sonar_xy, sonar_yaw, arc, x0, y0, cell, t, confirm_s):
+def _stamp(
+    stamp,
+    confirmed,
+    pose,
+    ranges,
+    sonar_xy,
+    sonar_yaw,
+    arc,
+    x0,
+    y0,
+    cell,
+    t,
+    confirm_s,
+    trim_half,
+    trim_range,
+    trim_margin,
+):
     """``EchoMemory.add``: each finite reading's arc samples, in the pose's frame, stamp their
     cells with ``t``; a cell stamped by an earlier reading less than ``confirm_s`` ago is
     confirmed. A cell two samples of one reading share counts once (its second visit finds
-    its own stamp)."""
+    its own stamp). ``trim_half`` > 0: samples another sonar sees through are left out."""
     rows, cols = stamp.shape
+    n = ranges.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    for k in range(ranges.shape[0]):
+    sxs = pose[0] + c * sonar_xy[:, 0] - s * sonar_xy[:, 1]
+    sys_ = pose[1] + s * sonar_xy[:, 0] + c * sonar_xy[:, 1]
+    keep = np.ones(arc.shape[0], dtype=np.bool_)
+    ux, uy = np.cos(pose[2] + sonar_yaw), np.sin(pose[2] + sonar_yaw)  # beam axes
+    cos_half = math.cos(trim_half)
+    for k in range(n):
         r = ranges[k]
         if not math.isfinite(r):
             continue
-        sx = pose[0] + c * sonar_xy[k, 0] - s * sonar_xy[k, 1]
-        sy = pose[1] + s * sonar_xy[k, 0] + c * sonar_xy[k, 1]
+        sx, sy = sxs[k], sys_[k]
+        if trim_half > 0.0:
+            kept = 0
+            for a in range(arc.shape[0]):
+                ang = (pose[2] + sonar_yaw[k]) + arc[a]
+                qx, qy = sx + r * math.cos(ang), sy + r * math.sin(ang)
+                keep[a] = True
+                for j in range(n):
+                    if j == k:
+                        continue
+                    dx, dy = qx - sxs[j], qy - sys_[j]
+                    along = dx * ux[j] + dy * uy[j]
+                    if along <= 0.0:
+                        continue
+                    d = math.sqrt(dx * dx + dy * dy)
+                    if along < d * cos_half or d >= trim_range:
+                        continue  # outside sonar j's cone or beyond its reach
+                    rj = ranges[j]
+                    if not math.isfinite(rj) or rj > d + trim_margin:
+                        keep[a] = False
+                        break
+                kept += keep[a]
+            if kept == 0:
+                keep[:] = True
         for a in range(arc.shape[0]):
+            if trim_half > 0.0 and not keep[a]:
+                continue
             ang = (pose[2] + sonar_yaw[k]) + arc[a]
             col = math.floor((sx + r * math.cos(ang) - x0) / cell)
             row = math.floor((sy + r * math.sin(ang) - y0) / cell)

@@ -90,6 +90,13 @@ class NavigationConfig(StrictModel):
     memory_arc_half_angle_deg: float = Field(
         12.0, ge=0, le=15.0, description="bearing spread of the arc each echo stamps"
     )
+    memory_arc_trim: bool = Field(
+        True,
+        description="leave out the parts of an echo's arc inside another sonar's cone that "
+        "that sonar sees through (no echo within its reach, or one beyond them); the "
+        "eighteenth session's default (the arcs' ends smeared a door leaf's end into the "
+        "robot's turning circle)",
+    )
     memory_frame: Literal["odometry", "pose"] = Field(
         "pose",
         description="the echo memory's frame: 'odometry' (dead reckoning, which never jumps; "
@@ -431,6 +438,8 @@ class Navigator:
             cfg.memory_horizon_s,
             cfg.memory_arc_half_angle_deg,
             min_hits=cfg.memory_min_hits,
+            trim_cone_deg=math.degrees(self.cone_half_angle) if cfg.memory_arc_trim else 0.0,
+            trim_range_m=sonar.range_max_m if sonar is not None else 1.0,
         )
         self.braitenberg = Braitenberg(cfg.braitenberg, robot.n_sonars)
         self.dwa = (

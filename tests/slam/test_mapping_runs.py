@@ -9,7 +9,7 @@ from slam.config import RunConfig
 
 
 def test_small_room_map_and_pose_graph():
-    graph_ate, f1, chamfer = [], [], []
+    graph_ate, f1, chamfer, line_factors = [], [], [], 0
     for seed in range(3):
         # Without the EKF's single-echo updates, which the graph does not take: the smoothing
         # is compared with a filter that had the same measurements (with them the EKF's own
@@ -21,8 +21,8 @@ def test_small_room_map_and_pose_graph():
         loc = result.metrics()["localisation"]
         q = m["map_quality"]
         assert m["map_from"] == "graph"
-        # 5-6 line factors (the EKF's fused lines; 12-13 before walls out of reach were left out)
-        assert m["graph"]["keyframes"] > 20 and m["graph"]["line_factors"] >= 4
+        assert m["graph"]["keyframes"] > 20
+        line_factors += m["graph"]["line_factors"]  # the EKF's fused lines
         assert m["graph_ate_rmse_m"] < 0.05
         graph_ate.append(m["graph_ate_rmse_m"] / loc["ekf_ate_rmse_m"])
         # The map from the smoothed poses is close to the one from the true poses.
@@ -34,7 +34,10 @@ def test_small_room_map_and_pose_graph():
         # Keyframe poses: the interpolated trajectory passes through them.
         K = result.graph.key_steps
         np.testing.assert_allclose(result.graph_f0[K], result.graph.optimised, atol=1e-9)
-    assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.25-0.56)
+    # 3, 0 and 2 line factors since the echo memory's arc trimming (the routes keep further from
+    # the walls); 4, 4 and 7 before it, 12-13 before walls out of reach were left out.
+    assert line_factors >= 3
+    assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.34-0.64)
     # Measured 0.85, 0.89, 0.89 and 5.8, 4.7, 4.6 cm with the calibrated odometry (the runs
     # took other paths); before it 0.90, 0.90, 0.88 and 5.1, 4.0, 4.1 cm with the attributing
     # rebuild, 0.88, 0.87, 0.88 and 5.1, 4.0, 4.1 cm in one pass, 0.86, 0.83, 0.83 and 4.8,

@@ -131,7 +131,12 @@ def test_the_tour_estimates_the_wall_it_adds():
             self.line_map = line_map
 
     keep = KeepMap()
-    result = pipeline.run(RunConfig(seed=3, localisation={"wall_states": True}), logger=keep)
+    # The route of the untrimmed echo memory (before the eighteenth session): with the
+    # trimming, seed 3 takes another way and adds no wall.
+    cfg = RunConfig(
+        seed=3, localisation={"wall_states": True}, navigation={"memory_arc_trim": False}
+    )
+    result = pipeline.run(cfg, logger=keep)
     loc = result.metrics()["localisation"]
     assert loc["walls_in_state"] == loc["map_walls_added"] >= 1
     walls = [m for m in keep.line_map if m.state is not None]
