@@ -26,7 +26,8 @@ class GoalStep(StrictModel):
 
 
 class DoorStep(StrictModel):
-    """Cross a named doorway from the side the robot is on."""
+    """Cross a named doorway from the side the robot is on (the navigator skips the step when
+    the next goal lies on that side already, as after a step given up)."""
 
     door: str
     timeout_s: PositiveFloat | None = None
