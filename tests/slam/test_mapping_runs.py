@@ -34,8 +34,8 @@ def test_small_room_map_and_pose_graph():
         # Keyframe poses: the interpolated trajectory passes through them.
         K = result.graph.key_steps
         np.testing.assert_allclose(result.graph_f0[K], result.graph.optimised, atol=1e-9)
-    # 3, 0 and 2 line factors since the echo memory's arc trimming (the routes keep further from
-    # the walls); 4, 4 and 7 before it, 12-13 before walls out of reach were left out.
+    # 3, 0 and 2 line factors since the echo memory's arc trimming (the routes changed; 4, 4
+    # and 7 before it, 12-13 before walls out of reach were left out).
     assert line_factors >= 3
     assert np.median(graph_ate) < 0.8  # smoothing beats filtering (measured 0.34-0.64)
     # Measured 0.85, 0.89, 0.89 and 5.8, 4.7, 4.6 cm with the calibrated odometry (the runs
