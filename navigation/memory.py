@@ -128,24 +128,26 @@ def _stamp(
     c, s = math.cos(pose[2]), math.sin(pose[2])
     sxs = pose[0] + c * sonar_xy[:, 0] - s * sonar_xy[:, 1]
     sys_ = pose[1] + s * sonar_xy[:, 0] + c * sonar_xy[:, 1]
-    keep = np.ones(arc.shape[0], dtype=np.bool_)
+    m = arc.shape[0]
+    qx, qy = np.empty(m), np.empty(m)  # one echo's arc samples
+    keep = np.ones(m, dtype=np.bool_)
     ux, uy = np.cos(pose[2] + sonar_yaw), np.sin(pose[2] + sonar_yaw)  # beam axes
     cos_half = math.cos(trim_half)
     for k in range(n):
         r = ranges[k]
         if not math.isfinite(r):
             continue
-        sx, sy = sxs[k], sys_[k]
+        for a in range(m):
+            ang = (pose[2] + sonar_yaw[k]) + arc[a]
+            qx[a], qy[a] = sxs[k] + r * math.cos(ang), sys_[k] + r * math.sin(ang)
         if trim_half > 0.0:
             kept = 0
-            for a in range(arc.shape[0]):
-                ang = (pose[2] + sonar_yaw[k]) + arc[a]
-                qx, qy = sx + r * math.cos(ang), sy + r * math.sin(ang)
+            for a in range(m):
                 keep[a] = True
                 for j in range(n):
                     if j == k:
                         continue
-                    dx, dy = qx - sxs[j], qy - sys_[j]
+                    dx, dy = qx[a] - sxs[j], qy[a] - sys_[j]
                     along = dx * ux[j] + dy * uy[j]
                     if along <= 0.0:
                         continue
@@ -159,12 +161,11 @@ def _stamp(
                 kept += keep[a]
             if kept == 0:
                 keep[:] = True
-        for a in range(arc.shape[0]):
-            if trim_half > 0.0 and not keep[a]:
+        for a in range(m):
+            if not keep[a]:
                 continue
-            ang = (pose[2] + sonar_yaw[k]) + arc[a]
-            col = math.floor((sx + r * math.cos(ang) - x0) / cell)
-            row = math.floor((sy + r * math.sin(ang) - y0) / cell)
+            col = math.floor((qx[a] - x0) / cell)
+            row = math.floor((qy[a] - y0) / cell)
             if col < 0 or col >= cols or row < 0 or row >= rows:
                 continue
             last = stamp[row, col]

@@ -528,8 +528,8 @@ class Navigator:
             return
         task, out = self.tasks[self.index], self.outcomes[self.index]
         out.status, out.t_start = "active", t
-        beyond = self._next_goal_beyond(task, pose) if task.kind == "door" else None
-        if beyond is not None and not beyond[1]:
+        here = self._next_goal_on_this_side(task, pose) if task.kind == "door" else None
+        if here is not None:
             # A step given up before (a goal beyond the door, or the door itself) can leave
             # the robot on the far side already: crossing would take it away from the goal,
             # and every later door step would flip it to the wrong side again.
@@ -539,7 +539,7 @@ class Navigator:
                     t,
                     "door_skipped",
                     f"step {self.index + 1}/{len(self.tasks)}: door '{task.name}' skipped: "
-                    f"the robot is on the side of the next goal '{beyond[0]}' already",
+                    f"the robot is on the side of the next goal '{here}' already",
                     "WARN",
                 )
             )
@@ -586,10 +586,10 @@ class Navigator:
             )
         )
 
-    def _next_goal_beyond(self, door: Task, pose: np.ndarray) -> tuple[str, bool] | None:
-        """The goal the door step ``door`` leads to (the next goal step, if no other door step
-        comes first) and whether it lies beyond the doorway from ``pose``; None when there is no
-        such goal or the robot stands within the wall's depth of the opening."""
+    def _next_goal_on_this_side(self, door: Task, pose: np.ndarray) -> str | None:
+        """The name of the goal the door step ``door`` leads to (the next goal step, if no
+        other door step comes first) when it lies on the robot's side of the doorway already;
+        None otherwise, and when the robot stands within the wall's depth of the opening."""
         for task in self.tasks[self.index + 1 :]:
             if task.kind == "door":
                 return None
@@ -597,7 +597,7 @@ class Navigator:
                 center, normal = door_frame(door.door.opening, pose[:2])
                 if float(normal @ (center - pose[:2])) < 0.5 * door.door.depth:
                     return None
-                return task.name, float(normal @ (task.pose[:2] - center)) > 0
+                return task.name if float(normal @ (task.pose[:2] - center)) <= 0 else None
         return None
 
     def _finish(
