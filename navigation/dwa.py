@@ -15,7 +15,10 @@ cycles in front of walls. Progress is counted in metres down the field (its drop
 per metre where the robot is): the coastal cost makes a blind metre dearer than 1, and in cost
 units every arc that moves on would reach the score's clip and tie. Near the goal, when the
 posture controller's own command is free, that command is used as is, so the final posture is
-exactly the Siegwart controller's.
+exactly the Siegwart controller's. Progress is greedy, though: with the way down behind the
+robot, backing at v_min gains at once and a turn in place gains nothing, so while the way
+leads more than ``align_deg`` off the heading the robot first turns in place, when that turn
+is free (a rotation shim).
 """
 
 from __future__ import annotations
@@ -107,6 +110,19 @@ class DWAConfig(StrictModel):
     heading_after_s: float = Field(
         2.0, ge=0, description="... once the best arc has made no progress for this long"
     )
+    align_deg: float = Field(
+        100.0,
+        ge=0,
+        le=180,
+        description="turn in place first whenever the navigation function's way down leads "
+        "more than this far off the heading (a rotation shim, as Nav2's "
+        "RotationShimController: the window's progress is greedy, and with the way behind it "
+        "backs along it at v_min rather than turn round; the nineteenth session's default; "
+        "0: off)",
+    )
+    align_done_deg: float = Field(
+        20.0, gt=0, le=180, description="... until the way leads within this of the heading"
+    )
 
 
 @dataclass(frozen=True)
@@ -132,6 +148,7 @@ class DynamicWindow:
         self.navfn = NavigationFunction(extent, cfg.navfn_cell_m)
         self._now = 0.0  # the time of the last ``maybe_replan`` [s]
         self._stall_since = math.inf  # since when the best arc has made no progress [s]
+        self._turn_sign = 0  # the rotation shim's turn in place: +1 left, -1 right, 0 none
         self._hx = 0.5 * footprint_m[0] + cfg.margin_m
         self._hy = 0.5 * footprint_m[1] + cfg.margin_m
         self._hx0, self._hy0 = 0.5 * footprint_m[0], 0.5 * footprint_m[1]
@@ -177,6 +194,8 @@ class DynamicWindow:
         remembered obstacle points (N, 2) may be given as a function, called only then."""
         self._now = t
         moved = self._plan_goal is None or np.hypot(*(goal_xy - self._plan_goal)) > 1e-6
+        if moved:
+            self._turn_sign = 0
         if moved or t - self._plan_t >= self.cfg.replan_s:
             pts = memory_points() if callable(memory_points) else memory_points
             blocked = blocked_cells(pts, self.navfn, self.cfg.inflate_m)
@@ -257,6 +276,32 @@ class DynamicWindow:
         fall = (c_end - self.navfn.value(ahead)) / HEADING_LOOKAHEAD_M
         return np.clip(fall, -1.0, 1.0)
 
+    def _align(self, pose: np.ndarray, clear: np.ndarray, goal_distance: float) -> int | None:
+        """The rotation shim (``align_deg``): the turn in place to take while the navigation
+        function's way down leads behind the robot, or None (the window decides). It turns
+        the short way round, and only while that turn stays clear of every echo by the
+        margin: in a tight spot the window's own arcs (backing out, turning on the spot
+        within the margin) know better."""
+        cfg = self.cfg
+        if not cfg.align_deg or goal_distance < cfg.handover_m:
+            self._turn_sign = 0
+            return None
+        dx, dy = self.navfn.descend(pose[:2], ALIGN_LOOKAHEAD_M) - pose[:2]
+        off = math.remainder(math.atan2(dy, dx) - pose[2], math.tau)
+        if dx == dy == 0.0 or abs(off) < math.radians(cfg.align_done_deg):
+            self._turn_sign = 0
+        elif not self._turn_sign and abs(off) > math.radians(cfg.align_deg):
+            self._turn_sign = 1 if off >= 0 else -1
+        if not self._turn_sign:
+            return None
+        free = np.flatnonzero((clear > 0.0) & (self._v == 0.0) & (self._w * self._turn_sign > 0))
+        if not len(free):
+            self._turn_sign = 0
+            return None
+        # As fast as allowed, slowing down over the last ALIGN_SLOW_S of the turn.
+        want = min(abs(off) / ALIGN_SLOW_S, cfg.omega_max_rad_s)
+        return int(free[np.argmin(np.abs(np.abs(self._w[free]) - want))])
+
     def choose(
         self,
         pose: np.ndarray,
@@ -287,6 +332,10 @@ class DynamicWindow:
             # Nothing is free: take the arc that gets furthest from the echoes.
             i = int(np.argmax(clear))
             return DWAChoice(float(self._v[i]), float(self._w[i]), 0, float(clear[i]), False)
+        turn = self._align(pose, clear, goal_distance)
+        if turn is not None:
+            self._stall_since = math.inf
+            return DWAChoice(0.0, float(self._w[turn]), int(ok.sum()), float(clear[turn]), False)
         c_now = float(self.navfn.value(pose[None, :2])[0])
         ends = _arc_ends(pose, self._ends)
         c_end = self.navfn.value(ends)
@@ -333,6 +382,8 @@ class DynamicWindow:
 
 _TABLE_ARCS = 8  # arcs per block of the clearance table
 HEADING_LOOKAHEAD_M = 0.3  # ``DynamicWindow._downhill``: three cells of the navigation function
+ALIGN_LOOKAHEAD_M = 0.5  # ``DynamicWindow._align``: the way down is the path's first 0.5 m
+ALIGN_SLOW_S = 0.5  # ... and the turn slows down over its last 0.5 s
 STALL_PROGRESS = 0.05  # the best arc gains less (of v_max * horizon_s): the heading term applies
 
 

@@ -78,6 +78,11 @@ class EchoMemory:
             *self._trim,
         )
 
+    def forget(self) -> None:
+        """Drop every echo held."""
+        self.stamp.fill(-np.inf)
+        self.confirmed.fill(-np.inf)
+
     def points_near(self, xy: np.ndarray, radius: float, t: float) -> np.ndarray:
         """Centres (N, 2) of the cells within ``radius`` of ``xy`` stamped in the last horizon
         (row by row)."""

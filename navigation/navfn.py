@@ -80,6 +80,15 @@ class NavigationFunction:
         self.cost = _dijkstra(blocked, cc, r, c, self._steps, self._lengths, _BLOCKED_COST)
         self.goal = np.asarray(goal_xy, dtype=float).copy()
 
+    def descend(self, xy: np.ndarray, length_m: float) -> np.ndarray:
+        """Where the shortest path from ``xy`` leads after about ``length_m``: steepest descent
+        from cell to cell of the field (Dijkstra's field has no minimum but the goal, so this
+        is the start of the path itself; unlike the field's value at points around the robot
+        it never jumps a thin smear of blocked cells). The centre of the cell reached."""
+        r, c = self.cell_of(xy)
+        r, c = _descend(self.cost, r, c, self._steps, max(1, round(length_m / self.cell)))
+        return self.origin + self.cell * (np.array([c, r], dtype=float) + 0.5)
+
     def value(self, xy: np.ndarray) -> np.ndarray:
         """Cost-to-go at points (N, 2), bilinear between cell centres [m]."""
         xy = np.ascontiguousarray(np.atleast_2d(xy), dtype=float)
@@ -102,6 +111,23 @@ def _bilinear(k, x0, y0, cell, xy):
         bottom = k[r0 + 1, c0] * (1 - tx) + k[r0 + 1, c0 + 1] * tx
         out[n] = top * (1 - ty) + bottom * ty
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _descend(k, r, c, steps, n):
+    """Up to ``n`` moves from (r, c), each to the neighbour of lowest cost-to-go below the
+    current cell's; stops at the bottom."""
+    rows, cols = k.shape
+    for _ in range(n):
+        br, bc, best = r, c, k[r, c]
+        for e in range(steps.shape[0]):
+            rr, cc = r + steps[e, 0], c + steps[e, 1]
+            if 0 <= rr < rows and 0 <= cc < cols and k[rr, cc] < best:
+                br, bc, best = rr, cc, k[rr, cc]
+        if br == r and bc == c:
+            break
+        r, c = br, bc
+    return r, c
 
 
 def _same_inputs(a: tuple, b: tuple) -> bool:

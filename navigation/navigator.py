@@ -34,7 +34,7 @@ from navigation.behaviours import (
 )
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
 from navigation.doorfix import DoorModel, SceneCheck, pose_fix
-from navigation.dwa import DWAConfig, DynamicWindow
+from navigation.dwa import DWAConfig, DynamicWindow, _outside_footprint
 from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
 from navigation.posture import PostureConfig, PostureController
@@ -102,6 +102,15 @@ class NavigationConfig(StrictModel):
         description="the echo memory's frame: 'odometry' (dead reckoning, which never jumps; "
         "echoes follow the robot through a correction of the estimate) or 'pose' (the "
         "navigator's pose)",
+    )
+    memory_forget_jump_m: float = Field(
+        0.2,
+        ge=0,
+        description="with memory_frame 'pose': when the pose jumps against the odometry by "
+        "more than this between two periods (a place fix, a re-localisation; the move of a "
+        "point 0.5 m from the robot), the echo memory forgets what it holds, since those "
+        "echoes sit where the old estimate put them; the nineteenth session's default; 0: "
+        "never)",
     )
     goal_timeout_s: float = Field(120.0, gt=0)
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
@@ -453,6 +462,7 @@ class Navigator:
         self._escape: _Escape | None = None
         self._held: tuple[float, float] | None = None
         self._mem_pose: np.ndarray | None = None
+        self._jump_ref: tuple | None = None  # (pose, odometry) of the last period
         self._mem_to_pose: np.ndarray | None = None
         self._odom: np.ndarray | None = None
         self._est: np.ndarray | None = None  # the localiser's estimate (``update``)
@@ -649,13 +659,19 @@ class Navigator:
         verdict = None
         if self.scene_check is not None and pose_cov is not None and odom_pose is not None:
             verdict = self.scene_check.update(odom_pose, ranges, est, lost)
+        events: list[Event] = []
         if odom_pose is None or self.cfg.memory_frame == "pose":
+            jump = self._jump(pose, odom_pose)
+            if jump > self.cfg.memory_forget_jump_m > 0:
+                self.memory.forget()
+                events.append(
+                    Event(t, "memory_forgotten", f"pose jumped {jump:.2f} m: echo memory cleared")
+                )
             self._mem_pose, self._mem_to_pose = pose, None
         else:
             self._mem_pose = odom_pose
             self._mem_to_pose = geo.compose(pose, geo.inverse(odom_pose))
         self.memory.add(self._mem_pose, ranges, t)
-        events: list[Event] = []
         if self.index < 0:
             self._start(t, pose, ranges, events)
         while not self.done:
@@ -674,6 +690,16 @@ class Navigator:
                 return cmd
             self._start(t, pose, ranges, events)
         return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events, scene_check=verdict)
+
+    def _jump(self, pose: np.ndarray, odom_pose: np.ndarray | None) -> float:
+        """How far the pose moved against the odometry since the last period [m]: the move of
+        a point 0.5 m from the robot (0 without odometry)."""
+        last, self._jump_ref = self._jump_ref, (pose, odom_pose)
+        if odom_pose is None or last is None or last[1] is None:
+            return 0.0
+        moved = geo.compose(last[0], geo.between(last[1], odom_pose))
+        d = pose - moved
+        return math.hypot(d[0], d[1]) + 0.5 * abs(geo.wrap_angle(float(d[2])))
 
     def _step(self, pose, ranges, t, events) -> NavCommand | None:
         task, out = self.current, self.outcomes[self.index]
@@ -987,10 +1013,14 @@ class Navigator:
 
     def _turn_room(self, pose: np.ndarray, t: float) -> tuple[float, float]:
         """How far [deg] the body can turn in place clockwise and counter-clockwise among the
-        remembered echoes (``turn_contact_deg``)."""
-        near = self._to_pose(self.memory.points_near(self._mem_pose[:2], 0.6, t))
-        pts = geo.transform_points(geo.inverse(pose), near)
+        remembered echoes (``turn_contact_deg``). Echoes inside the body as it stands are arc
+        smear and left out, as the window leaves them out: kept, they block both turns at
+        the first step, and the escape then turns blind (tour seed 34 with the rotation shim
+        touched the partition so)."""
         fp, ax = self.robot.footprint_m, self.robot.axle_offset_m
+        near = self._to_pose(self.memory.points_near(self._mem_pose[:2], 0.6, t))
+        near = _outside_footprint(pose, near, 0.5 * fp[0], 0.5 * fp[1])
+        pts = geo.transform_points(geo.inverse(pose), near)
         return turn_contact_deg(pts, fp, ax, -1), turn_contact_deg(pts, fp, ax, 1)
 
     def _reset_progress(self, t: float) -> None:

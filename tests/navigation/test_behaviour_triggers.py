@@ -103,6 +103,32 @@ def test_an_escape_turns_the_way_its_body_clears_the_remembered_echoes(robot):
     assert _Escape(ranges, back=False, free_deg=(cw, ccw)).turn.sign < 0
 
 
+def test_the_escape_leaves_out_echo_smear_inside_the_body(robot):
+    """Tour seed 34 with the rotation shim: echoes stamped under an estimate 0.5 m off lay
+    inside the body after the place fix and blocked both turns at the first 3 degrees, so
+    the escape turned blind into the partition. Smear inside the footprint is left out; an
+    echo beside the body still counts."""
+    from navigation.navigator import NavigationConfig, Navigator, Task
+    from navigation.posture import PostureConfig
+
+    tasks = [Task("goal", "far", pose=np.array([8.0, 2.0, 0.0]))]
+    nav = Navigator(tasks, robot, PostureConfig(), NavigationConfig(), (0, 10, 0, 10), 0.05)
+    pose = np.array([5.0, 5.0, 0.0])
+    mem = nav.memory
+    nav._mem_pose = pose
+
+    def stamp(x, y):
+        col, row = np.floor((np.array([x, y]) - mem.origin) / mem.cell).astype(int)
+        mem.stamp[row, col] = 1.0
+
+    stamp(5.0, 5.0)
+    stamp(5.05, 4.95)
+    assert nav._turn_room(pose, 1.0) == (math.inf, math.inf)
+    stamp(5.1, 5.0 - 0.5 * robot.footprint_m[1] - 0.04)  # 1.5 cm beside the right side
+    cw, ccw = nav._turn_room(pose, 1.0)
+    assert cw < 10.0 and ccw < 10.0
+
+
 def test_a_dance_on_one_spot_counts_as_stuck_whatever_the_progress_measure(robot):
     """Tour seed 6: turning to and fro for 120 s in front of the foliage while the navigation
     function's value kept falling. Ten seconds within 0.1 m of one spot, away from the goal,

@@ -58,6 +58,39 @@ def test_navigation_function_goes_round_a_wall():
     assert nf.value(np.array([[12.0, 7.5]]))[0] < 0.15
 
 
+def test_the_descent_follows_the_path_round_a_wall_not_across_it():
+    nf = NavigationFunction((0, 15, 0, 15), 0.1)
+    wall = np.array([[7.5, y] for y in np.arange(2, 14, 0.05)])  # its south end is nearer
+    start = np.array([7.0, 7.5])  # 0.5 m before the wall, the goal 0.5 m beyond it
+    nf.plan(blocked_cells(wall, nf, 0.2), np.array([8.0, 7.5]), start)
+    ahead = nf.descend(start, 1.0)
+    assert np.hypot(*(ahead - start)) == pytest.approx(1.0, abs=0.45)  # 10 diagonal or straight
+    assert ahead[0] < 7.5 - 0.2 and ahead[1] < start[1] - 0.5  # along the wall, southwards
+    assert np.allclose(nf.descend(np.array([8.0, 7.5]), 1.0), [8.05, 7.55])  # the bottom
+
+
+@pytest.mark.parametrize("align_deg", [0.0, 100.0])
+def test_the_rotation_shim_turns_round_instead_of_backing_to_a_goal_behind(align_deg):
+    """Open floor, the goal 3 m behind the robot: the window's greedy progress backs towards
+    it at v_min (0.15 m/s); with the shim the robot turns in place the short way until the way
+    is within ``align_done_deg``, then drives on forwards."""
+    d = DynamicWindow(DWAConfig(align_deg=align_deg), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
+    pose, goal, none = np.array([5.0, 5.0, 0.3]), np.array([2.0, 5.0]), np.zeros((0, 2))
+    choices = []
+    for k in range(40):  # 4 s of decisions, each held for 0.1 s
+        d.maybe_replan(none, goal, pose, 0.1 * k)
+        c = d.choose(pose, none, (0.0, 0.5), float(np.hypot(*(goal - pose[:2]))))
+        choices.append(c)
+        pose = pose + 0.1 * np.array([c.v * math.cos(pose[2]), c.v * math.sin(pose[2]), c.omega])
+    if not align_deg:
+        assert choices[0].v < 0 and pose[0] < 4.8  # backed towards the goal
+        return
+    turning = [c for c in choices if c.v == 0.0]
+    assert turning == choices[: len(turning)] and all(c.omega > 0 for c in turning)  # left
+    assert abs(math.remainder(pose[2] - math.pi, math.tau)) < math.radians(20)
+    assert all(c.v > 0 for c in choices[len(turning) :]) and pose[0] < 4.0
+
+
 def test_clearance_table_matches_the_exact_check():
     d = DynamicWindow(DWAConfig(), (0, 10, 0, 10), (0.519, 0.415), 0.0445)
     rng = np.random.default_rng(0)

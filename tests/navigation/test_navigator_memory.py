@@ -1,5 +1,6 @@
 """The echo memory in the odometry frame follows the robot through a correction of the
-estimate; in the pose's frame it stays where the old estimate put it."""
+estimate; in the pose's frame it stays where the old estimate put it, unless the correction
+is a jump, which clears it. Arc trimming."""
 
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ from navigation.posture import PostureConfig
 @pytest.mark.parametrize("frame", ["odometry", "pose"])
 def test_remembered_echoes_follow_a_corrected_estimate_in_the_odometry_frame(robot, frame):
     tasks = [Task("goal", "far", pose=np.array([8.0, 2.0, 0.0]))]
-    nav = Navigator(
-        tasks, robot, PostureConfig(), NavigationConfig(memory_frame=frame), (0, 10, 0, 10), 0.05
-    )
+    # Without the forgetting of a jump (tested below), which would clear the memory here.
+    cfg = NavigationConfig(memory_frame=frame, memory_forget_jump_m=0.0)
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
     ranges = np.full(robot.n_sonars, np.inf)
     ranges[[3, 4]] = 0.5  # the two front sonars: something 0.5 m ahead
     odom = np.array([2.0, 2.0, 0.0])
@@ -29,6 +30,26 @@ def test_remembered_echoes_follow_a_corrected_estimate_in_the_odometry_frame(rob
     shift = after.mean(axis=0) - before.mean(axis=0)
     want = [0.3, 0.0] if frame == "odometry" else [0.0, 0.0]
     np.testing.assert_allclose(shift, want, atol=1e-9)
+
+
+@pytest.mark.parametrize("jump", [0.1, 0.3])
+def test_the_memory_forgets_its_echoes_when_the_pose_jumps_against_the_odometry(robot, jump):
+    """With ``memory_forget_jump_m`` 0.2 a correction of 0.3 m (a place fix) clears what the
+    memory holds, which sits where the old estimate put it; one of 0.1 m leaves it, and so
+    does a move the odometry explains (its frame is another one: rotated and shifted)."""
+    tasks = [Task("goal", "far", pose=np.array([8.0, 2.0, 0.0]))]
+    cfg = NavigationConfig(memory_forget_jump_m=0.2)
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
+    echo, none = np.full(robot.n_sonars, np.inf), np.full(robot.n_sonars, np.inf)
+    echo[[3, 4]] = 0.5
+    odom = np.array([5.0, 5.0, 1.0])
+    nav.update(np.array([2.0, 2.0, 0.0]), echo, 0.0, odom)
+    held = len(nav.memory_points(0.0))
+    odom = odom + np.array([0.4 * np.cos(1.0), 0.4 * np.sin(1.0), 0.0])  # as the pose moved
+    nav.update(np.array([2.4, 2.0, 0.0]), none, 0.05, odom)
+    assert held > 0 and len(nav.memory_points(0.05)) == held
+    nav.update(np.array([2.4 + jump, 2.0, 0.0]), none, 0.1, odom)  # the filter's correction
+    assert len(nav.memory_points(0.1)) == (held if jump < 0.2 else 0)
 
 
 def _stamped_samples(robot, ranges, trim_deg):
