@@ -124,7 +124,7 @@ def test_the_escape_leaves_out_echo_smear_inside_the_body(robot):
     stamp(5.0, 5.0)
     stamp(5.05, 4.95)
     assert nav._turn_room(pose, 1.0) == (math.inf, math.inf)
-    stamp(5.1, 5.0 - 0.5 * robot.footprint_m[1] - 0.04)  # 1.5 cm beside the right side
+    stamp(5.1, 5.0 - 0.5 * robot.footprint_m[1] - 0.04)  # a cell centred 1.75 cm beside
     cw, ccw = nav._turn_room(pose, 1.0)
     assert cw < 10.0 and ccw < 10.0
 

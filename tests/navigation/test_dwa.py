@@ -64,7 +64,7 @@ def test_the_descent_follows_the_path_round_a_wall_not_across_it():
     start = np.array([7.0, 7.5])  # 0.5 m before the wall, the goal 0.5 m beyond it
     nf.plan(blocked_cells(wall, nf, 0.2), np.array([8.0, 7.5]), start)
     ahead = nf.descend(start, 1.0)
-    assert np.hypot(*(ahead - start)) == pytest.approx(1.0, abs=0.45)  # 10 diagonal or straight
+    assert np.hypot(*(ahead - start)) == pytest.approx(1.0, abs=0.45)  # 10 cells, any way
     assert ahead[0] < 7.5 - 0.2 and ahead[1] < start[1] - 0.5  # along the wall, southwards
     assert np.allclose(nf.descend(np.array([8.0, 7.5]), 1.0), [8.05, 7.55])  # the bottom
 
