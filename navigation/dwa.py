@@ -314,7 +314,7 @@ class DynamicWindow:
         controller's command ``reference`` (with the path (K, 3) it would follow, if known);
         call ``maybe_replan`` before."""
         cfg = self.cfg
-        pts = _outside_footprint(pose, points, self._hx0, self._hy0)
+        pts = outside_footprint(pose, points, self._hx0, self._hy0)
         v_ref, w_ref = reference
         now = float(self._clearance(np.asarray(pose, dtype=float)[None, None, :], pts)[0])
         if goal_distance < cfg.handover_m:
@@ -464,7 +464,7 @@ def _arc_ends(pose: np.ndarray, ends: np.ndarray) -> np.ndarray:
     )
 
 
-def _outside_footprint(pose: np.ndarray, pts: np.ndarray, hx: float, hy: float) -> np.ndarray:
+def outside_footprint(pose: np.ndarray, pts: np.ndarray, hx: float, hy: float) -> np.ndarray:
     """Drop echo points that lie inside the robot's own footprint now: they are arc smear (a
     real obstacle cannot be there), and keeping them would block every move."""
     if len(pts) == 0:

@@ -34,7 +34,7 @@ from navigation.behaviours import (
 )
 from navigation.braitenberg import Braitenberg, BraitenbergConfig
 from navigation.doorfix import DoorModel, SceneCheck, pose_fix
-from navigation.dwa import DWAConfig, DynamicWindow, _outside_footprint
+from navigation.dwa import DWAConfig, DynamicWindow, outside_footprint
 from navigation.kinematics import saturate_wheels, wheel_command
 from navigation.memory import EchoMemory
 from navigation.posture import PostureConfig, PostureController
@@ -1019,7 +1019,7 @@ class Navigator:
         touched the partition so)."""
         fp, ax = self.robot.footprint_m, self.robot.axle_offset_m
         near = self._to_pose(self.memory.points_near(self._mem_pose[:2], 0.6, t))
-        near = _outside_footprint(pose, near, 0.5 * fp[0], 0.5 * fp[1])
+        near = outside_footprint(pose, near, 0.5 * fp[0], 0.5 * fp[1])
         pts = geo.transform_points(geo.inverse(pose), near)
         return turn_contact_deg(pts, fp, ax, -1), turn_contact_deg(pts, fp, ax, 1)
 
