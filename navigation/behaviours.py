@@ -198,13 +198,13 @@ class DoorPass:
         sonar_xy: np.ndarray | None = None,
         cone_half_angle_rad: float = math.radians(15.0),
         blocked_m: float = 0.2,
-        stop_m: float = 0.0,
         stall_periods: int = 60,
         fix_window: int = 30,
         fix_at_m: float = 0.45,
         realign_m: float = 0.08,
         confirm_steps: int = 1,
         retreat_min_m: float = 0.3,
+        dt: float = 0.05,
     ):
         self.center, normal = door_frame(opening, pose[:2])
         self.normal = normal
@@ -219,8 +219,12 @@ class DoorPass:
         # approach -> cross -> done, or cross -> retreat -> approach again (the approach is
         # driven by the navigator).
         self.phase = "approach"
-        self.blocked_m = blocked_m
-        self.stop_m = stop_m
+        # Confirming an echo ahead costs a period's travel each period: the trigger is moved
+        # out by as much, so that a confirmed block comes at ``blocked_m`` as an unconfirmed
+        # one does (ten periods at 0.25 m/s are 12 cm, and the body's front corner is 10 cm
+        # ahead of the front sonars when the robot is turned 18 deg), though never beyond
+        # where the front sonars see the posts of a centred crossing, less 5 cm.
+        self.blocked_m = min(blocked_m + (confirm_steps - 1) * speed * dt, 0.5 * self.width - 0.05)
         self.retries = 0
         self._progress: tuple[float, int] | None = None  # best along-distance, its period
         self._periods = 0
@@ -334,17 +338,15 @@ class DoorPass:
 
     def _blocked(self, along: float, ranges: np.ndarray) -> str | None:
         """Why the crossing cannot go on (None if it can): before the doorway an echo closer
-        than ``blocked_m`` ahead for ``confirm_steps`` periods in a row (centred, the front
-        sonars see the posts no closer than half the opening), or closer than ``stop_m`` at
-        once (each period of confirming costs a period's travel, and the body's front is 5 cm
-        ahead of the front sonars, its corners more when the robot is turned; false echoes
-        are the sonar filter's to stop); anywhere, ``stall_periods`` without 2 cm of progress
-        along the centre line (also between the posts by the estimate: a robot that is not
-        where its estimate says pushes against the wall)."""
+        than ``blocked_m`` (moved out by the confirmation's travel) ahead for
+        ``confirm_steps`` periods in a row (centred, the front sonars see the posts no closer
+        than half the opening); anywhere, ``stall_periods`` without 2 cm of progress along the
+        centre line (also between the posts by the estimate: a robot that is not where its
+        estimate says pushes against the wall)."""
         self._periods += 1
         if along <= -0.5 * self.depth:  # between the posts they are beside it, not ahead
             near = float(np.min(ranges[list(FRONT)]))
-            if self._ahead(near < self.blocked_m) or near < self.stop_m:
+            if self._ahead(near < self.blocked_m):
                 return f"echo {near:.2f} m ahead before the doorway"
         if self._progress is None or along > self._progress[0] + 0.02:
             self._progress = (along, self._periods)

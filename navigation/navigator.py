@@ -134,13 +134,6 @@ class NavigationConfig(StrictModel):
     door_staging_m: float = Field(1.2, gt=0, description="staging pose distance from a doorway")
     door_speed_m_s: float = Field(0.25, gt=0)
     door_timeout_s: float = Field(90.0, gt=0)
-    door_stop_m: float = Field(
-        0.15,
-        ge=0,
-        description="an echo closer than this ahead blocks a crossing at once, whatever "
-        "confirm_steps (10 periods at the door speed are 12 cm, and the body's front corner "
-        "is 10 cm ahead of the front sonars when the robot is turned 18 deg)",
-    )
     door_approach_fix: bool = Field(
         True,
         description="locate the robot across a doorway from the sonars before it enters "
@@ -572,10 +565,10 @@ class Navigator:
                 pose,
                 self.cfg.door_staging_m,
                 speed=self.cfg.door_speed_m_s,
-                stop_m=self.cfg.door_stop_m,
                 sonar_xy=self.robot.sonar_xy,
                 cone_half_angle_rad=self.cone_half_angle,
                 confirm_steps=self.cfg.confirm_steps,
+                dt=self.dt,
             )
             self._behaviour.model = self._door_model(task.door, self._behaviour.door_pose)
             self.posture.set_goal(self._behaviour.staging, 0.04, 3.0)

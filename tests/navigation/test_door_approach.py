@@ -241,29 +241,26 @@ def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot
     assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
 
 
-@pytest.mark.parametrize("stop_m", [0.0, 0.15])
-def test_an_echo_closing_ahead_blocks_at_once_below_the_stop_distance(robot, stop_m):
-    """With ``confirm_steps`` 10 a post closing in ahead blocked the crossing only ten periods
-    after it came within 0.2 m, 12 cm of travel later, with the front sonar reading 8 cm; the
-    body's front is 5 cm ahead of the sonar, its corner 10 cm at 18 deg (slip-burst seed 20
-    touched the post). Below ``stop_m`` one reading blocks."""
+@pytest.mark.parametrize("confirm_steps", [1, 4, 10])
+def test_a_confirmed_block_comes_as_far_from_the_post_as_an_unconfirmed_one(robot, confirm_steps):
+    """A post closing in ahead at the door speed. With ``confirm_steps`` 10 and the trigger at
+    0.2 m the block came ten periods later, 12 cm on, the front sonar reading 8 cm: the body's
+    front is 5 cm ahead of it, its corner 10 cm at 18 deg (slip-burst seed 20 touched the
+    post). The trigger moves out by the confirmation's travel: the block comes at 0.2 m."""
     opening = np.array([[-0.385, 0.0], [0.385, 0.0]])
     pose = np.array([0.0, -1.2, math.pi / 2])
-    door = DoorPass(opening, 0.18, pose, sonar_xy=robot.sonar_xy, confirm_steps=10, stop_m=stop_m)
+    door = DoorPass(opening, 0.18, pose, sonar_xy=robot.sonar_xy, confirm_steps=confirm_steps)
     door.phase = "cross"
     ranges = np.full(robot.n_sonars, np.inf)
-    near = 0.3
-    for _ in range(40):
-        near -= 0.25 * 0.05  # at the door speed
+    near = 0.5
+    for _ in range(60):
+        near -= 0.25 * 0.05  # at the door speed (0.25 m/s), one period
         ranges[3] = near
         out = door.cross(pose, ranges)
         if out.events:
             break
     assert [kind for kind, _ in out.events] == ["door_blocked"]
-    if stop_m:
-        assert stop_m - 0.0125 <= near < stop_m
-    else:
-        assert near < 0.2 - 9 * 0.0125
+    assert 0.2 - 0.0125 <= near < 0.2
 
 
 @pytest.mark.parametrize("start, end", [(-0.95, -1.1), (-1.15, -1.45)])
