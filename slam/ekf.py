@@ -365,6 +365,7 @@ class LineEKF:
         inset_m: float,
         exact_walls_only: bool = True,
         floor_m: float = 0.0,
+        max_sigma_m: float = math.inf,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Fuse single echoes (ranges (S,) [m], inf: none) with the walls of the map that
         explain them (``predict_echoes``): each sensor's echo is paired with the nearest wall
@@ -407,13 +408,13 @@ class LineEKF:
         # ``predict`` is: a 3-state scalar update is cheaper than filterpy's matrix one.
         x0 = self.kf.x[:, 0].copy()
         x, P = x0.copy(), self.kf.P.copy()
-        R, floor2 = model.sigma**2, floor_m**2
+        R, floor2, cap2 = model.sigma**2, floor_m**2, max_sigma_m**2
         fused, nis = [], []
         for k, sensor in enumerate(i):
             h = H[k]
             ph = P @ h
             hph = float(h @ ph)
-            if hph < floor2:
+            if hph < floor2 or hph > cap2:
                 continue
             s = hph + R
             v = float(ranges[sensor] - best[sensor] - h @ (x - x0))

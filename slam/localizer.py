@@ -169,6 +169,14 @@ class LocalizerConfig(StrictModel):
         "(thousands of echoes of one wall would take the estimate below its error: the "
         "practical's F0 lies 3 mm outside the walls' faces)",
     )
+    echo_max_sigma_m: float | None = Field(
+        0.1,
+        gt=0,
+        description="... and only while that std is at most this (None: no limit): with the "
+        "estimate 44 cm off and a std of 22 cm, the echoes off a plant 0.6 m before the "
+        "partition passed the gate as the partition's (the 20-tour mission, lap 15); lines and "
+        "place fixes bring the std down first",
+    )
     echo_exact_walls_only: bool = Field(
         True,
         description="... only with walls known exactly (the F0 walls, a known map), not the "
@@ -485,6 +493,7 @@ class Localizer:
                     cfg.echo_inset_m,
                     cfg.echo_exact_walls_only,
                     cfg.echo_floor_m,
+                    math.inf if cfg.echo_max_sigma_m is None else cfg.echo_max_sigma_m,
                 )
                 self.echo_fused += len(fused)
                 echo_nis = nis.tolist()

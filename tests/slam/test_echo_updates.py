@@ -120,6 +120,27 @@ def test_an_echo_off_furniture_in_front_of_a_wall_is_gated_out(robot):
     assert np.all(nis <= 6.63)
 
 
+@pytest.mark.parametrize("cap", [None, 0.1])
+def test_an_uncertain_filter_takes_no_echo_it_could_not_tell_from_clutter(robot, cap):
+    """The 20-tour mission's lap 15: the estimate 44 cm short of the partition with a std
+    of 22 cm, the robot truly 1.25 m from it, and the echoes off a plant 0.6 m in front of it.
+    The gate takes them as the partition's and the filter locks on, 44 cm off with a std of
+    5 mm; with ``max_sigma_m`` (10 cm) they wait for a line or a place fix."""
+    model = _model(robot)
+    truth = np.array([2.0, 1.25, -math.pi / 2])  # facing the partition (y = 0)
+    est = truth - np.array([0.0, 0.44, 0.0])
+    plant = predict_echoes(est, model, _walls()).range.min(axis=1)  # what the plant returns
+    assert np.isfinite(plant).sum() >= 2
+    ekf = _filter(robot, est, np.diag([0.10, 0.22, math.radians(3.0)]) ** 2)
+    for _ in range(20):
+        ekf.update_echoes(plant, model, 6.63, 0.05, 0.1, max_sigma_m=cap or math.inf)
+    sd_y = math.sqrt(ekf.cov[1, 1])
+    if cap is None:
+        assert abs(ekf.pose[1] - est[1]) < 0.02 and sd_y < 0.01  # locked on, 44 cm off
+    else:
+        assert np.allclose(ekf.pose, est) and sd_y == pytest.approx(0.22)
+
+
 def test_an_echo_two_walls_could_give_is_left_out(robot):
     # Turned towards the corner until a beam looks into it: as far from both walls.
     model = _model(robot)
