@@ -222,9 +222,10 @@ class DoorPass:
         # Confirming an echo ahead costs a period's travel each period: the trigger is moved
         # out by as much, so that a confirmed block comes at ``blocked_m`` as an unconfirmed
         # one does (ten periods at 0.25 m/s are 12 cm, and the body's front corner is 10 cm
-        # ahead of the front sonars when the robot is turned 18 deg), though never beyond
-        # where the front sonars see the posts of a centred crossing, less 5 cm.
-        self.blocked_m = min(blocked_m + (confirm_steps - 1) * speed * dt, 0.5 * self.width - 0.05)
+        # ahead of the front sonars when the robot is turned 18 deg), though not beyond where
+        # the front sonars see the posts of a centred crossing, less 5 cm.
+        travel = (confirm_steps - 1) * speed * dt
+        self.blocked_m = max(blocked_m, min(blocked_m + travel, 0.5 * self.width - 0.05))
         self.retries = 0
         self._progress: tuple[float, int] | None = None  # best along-distance, its period
         self._periods = 0

@@ -377,7 +377,10 @@ class LineEKF:
         the filter already knows to within ``floor_m`` (std; after the echoes fused before it)
         is left out: the walls' own error (the practical's F0 lies 3 mm outside the advRob
         walls' faces) and the sensor's unmodelled ones do not average away over thousands of
-        echoes. Returns the sensors fused and their NIS."""
+        echoes; and so is one whose predicted range the filter knows worse than
+        ``max_sigma_m`` (std): an uncertain filter cannot tell a wall's echo from clutter in
+        front of it, which its gate then lets through. Returns the sensors fused and their
+        NIS."""
         walls = [w for w in self.map if w.in_filter or not exact_walls_only]
         have = np.isfinite(ranges)
         if not walls or not have.any():
