@@ -107,8 +107,8 @@ class NavigationConfig(StrictModel):
         0.2,
         ge=0,
         description="with memory_frame 'pose': when the pose jumps against the odometry by "
-        "more than this between two periods (a place fix, a re-localisation; the move of a "
-        "point 0.5 m from the robot), the echo memory forgets what it holds, since those "
+        "more than this between two periods (a place fix, a re-localisation; the base point's "
+        "move plus 0.5 m times the turn), the echo memory forgets what it holds, since those "
         "echoes sit where the old estimate put them; the nineteenth session's default; 0: "
         "never)",
     )
@@ -693,8 +693,9 @@ class Navigator:
         return NavCommand(np.zeros(2), 0.0, 0.0, math.nan, "idle", events, scene_check=verdict)
 
     def _jump(self, pose: np.ndarray, odom_pose: np.ndarray | None) -> float:
-        """How far the pose moved against the odometry since the last period [m]: the move of
-        a point 0.5 m from the robot (0 without odometry)."""
+        """How far the pose moved against the odometry since the last period [m]: the base
+        point's move plus 0.5 m times the turn, a bound on the move of a point 0.5 m from the
+        robot (0 without odometry)."""
         last, self._jump_ref = self._jump_ref, (pose, odom_pose)
         if odom_pose is None or last is None or last[1] is None:
             return 0.0
