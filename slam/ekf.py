@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
@@ -539,48 +540,79 @@ def predict_echoes(
 
     The reflecting point must lie on the wall's seen stretch, ``inset_m`` inside its ends
     (beyond them the wall may stop or open: a door)."""
-    x, y, th = (float(v) for v in pose)
+    walls_arr = np.array(
+        [
+            (
+                w.alpha,
+                w.r,
+                float(w.facing),
+                -math.inf if w.t0 is None else w.t0 + inset_m,
+                math.inf if w.t1 is None else w.t1 - inset_m,
+            )
+            for w in walls
+        ],
+        dtype=float,
+    ).reshape(-1, 5)
+    out = np.empty((4, len(model.yaw), len(walls_arr)))
+    _echo_kernel(
+        float(pose[0]), float(pose[1]), float(pose[2]), model.xy, model.yaw, walls_arr,
+        model.half_angle, model.incidence_max, model.range_min, model.range_max, out,
+    )  # fmt: skip
+    return EchoPrediction(out[0], out[1], out[2], out[3])
+
+
+@numba.njit(cache=True, nogil=True)
+def _echo_kernel(x, y, th, mount_xy, mount_yaw, walls, half, inc_max, r_min, r_max, out):
+    """``predict_echoes`` for sensors at ``mount_xy`` (S, 2) with yaws ``mount_yaw`` (S,) on a
+    body at (x, y, th), against ``walls`` (M, 5: alpha, r, facing, t0, t1): ``out`` (4, S, M)
+    the range (inf where there is none) and its derivatives by x, y and theta (0 by theta
+    where there is no range)."""
     c, s = math.cos(th), math.sin(th)
-    mx, my = model.xy[:, 0], model.xy[:, 1]
-    sx, sy = x + c * mx - s * my, y + s * mx + c * my  # sensors in F0 (S,)
-    dsx, dsy = -s * mx - c * my, c * mx - s * my  # their derivatives by theta
-    psi = th + model.yaw  # beam directions (S,)
-    a = np.array([w.alpha for w in walls])
-    r = np.array([w.r for w in walls])
-    f = np.array([float(w.facing) for w in walls])
-    t0 = np.array([-math.inf if w.t0 is None else w.t0 + inset_m for w in walls])
-    t1 = np.array([math.inf if w.t1 is None else w.t1 - inset_m for w in walls])
-    ca, sa = np.cos(a), np.sin(a)
-    # d = facing (r - n.s): the distance towards the face it sees, > 0 on its side.
-    d = f * (r - np.outer(sx, ca) - np.outer(sy, sa))  # (S, M)
-    dd_x, dd_y = -f * ca, -f * sa  # (M,)
-    dd_th = -f * (np.outer(dsx, ca) + np.outer(dsy, sa))  # (S, M)
-    # The direction from the sensor to the wall is facing * n.
-    phi = wrap_angle(a + np.where(f < 0, math.pi, 0.0) - psi[:, None])
-    e = np.maximum(np.abs(phi) - model.half_angle, 0.0)
-    # Beyond the incidence limit cos e may reach 0: those ranges are dropped below anyway.
-    ce = np.cos(np.minimum(e, model.incidence_max))
-    rho = d / ce
-    # The reflecting point: the foot of the perpendicular, or along the cone's nearer edge.
-    edge = np.abs(phi) > model.half_angle
-    ray = np.where(edge, psi[:, None] + np.sign(phi) * model.half_angle, psi[:, None] + phi)
-    px, py = sx[:, None] + rho * np.cos(ray), sy[:, None] + rho * np.sin(ray)
-    t = -px * sa + py * ca
-    ok = (
-        (d > 0.0)
-        & (e <= model.incidence_max)
-        & (rho >= model.range_min)
-        & (rho <= model.range_max)
-        & (t >= t0)
-        & (t <= t1)
-    )
-    # d rho / d theta: d's change over cos e, plus rho tan e times de/dtheta = -sign(phi)
-    # (tan e is 0 inside the cone).
-    tan_e = np.tan(e)
-    d_th = dd_th / ce - rho * tan_e * np.sign(phi)
-    return EchoPrediction(
-        np.where(ok, rho, math.inf), dd_x / ce, dd_y / ce, np.where(ok, d_th, 0.0)
-    )
+    for j in range(walls.shape[0]):
+        a, r, f, t0, t1 = walls[j, 0], walls[j, 1], walls[j, 2], walls[j, 3], walls[j, 4]
+        ca, sa = math.cos(a), math.sin(a)
+        # The direction from the sensor to the wall is facing * n.
+        n_dir = a + (math.pi if f < 0 else 0.0)
+        for i in range(mount_yaw.shape[0]):
+            mx, my = mount_xy[i, 0], mount_xy[i, 1]
+            sx, sy = x + c * mx - s * my, y + s * mx + c * my  # the sensor in F0
+            dsx, dsy = -s * mx - c * my, c * mx - s * my  # its derivative by theta
+            psi = th + mount_yaw[i]  # the beam's direction
+            # d = facing (r - n.s): the distance towards the face it sees, > 0 on its side.
+            d = f * (r - sx * ca - sy * sa)
+            phi = _wrap(n_dir - psi)
+            e = max(abs(phi) - half, 0.0)
+            # Beyond the incidence limit cos e may reach 0: those ranges are dropped below.
+            ce = math.cos(min(e, inc_max))
+            rho = d / ce
+            # The reflecting point: the foot of the perpendicular, or along the cone's nearer
+            # edge.
+            if abs(phi) > half:
+                ray = psi + math.copysign(half, phi)
+            else:
+                ray = psi + phi
+            px, py = sx + rho * math.cos(ray), sy + rho * math.sin(ray)
+            t = -px * sa + py * ca
+            out[1, i, j] = -f * ca / ce
+            out[2, i, j] = -f * sa / ce
+            if d > 0.0 and e <= inc_max and r_min <= rho <= r_max and t0 <= t <= t1:
+                # d rho / d theta: d's change over cos e, plus rho tan e times de/dtheta =
+                # -sign(phi) (tan e is 0 inside the cone).
+                sign = 1.0 if phi > 0 else (-1.0 if phi < 0 else 0.0)
+                out[0, i, j] = rho
+                out[3, i, j] = -f * (dsx * ca + dsy * sa) / ce - rho * math.tan(e) * sign
+            else:
+                out[0, i, j] = math.inf
+                out[3, i, j] = 0.0
+
+
+@numba.njit(inline="always")
+def _wrap(a):
+    """``sim.geometry.wrap_angle`` for one angle: to (-pi, pi]."""
+    w = np.mod(a + math.pi, 2.0 * math.pi)
+    if w <= 0.0:
+        w += 2.0 * math.pi
+    return w - math.pi
 
 
 def _to_f0(pose: np.ndarray, pts_base: np.ndarray) -> np.ndarray:
