@@ -133,13 +133,17 @@ class DoorModel:
         ranges: np.ndarray,
         cap: float = 4.0,
         bound: float = 0.0,
+        likely: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Cost (C,) of each candidate last pose (C, 3) in the door frame: the readings
         ``ranges`` (K, S) of the ring, taken at ``rel`` (K, 3) in the last one's frame,
         against the model's from there; with ``bound``, only those within ``bound`` times the
-        lowest, the others ``inf`` (``SonarModel.match_costs``)."""
+        lowest, the others ``inf``, found sooner the nearer the minimum is to the pose of
+        ``likely`` (pose, scale) (``SonarModel.match_costs``)."""
         ranges = ranges[:, self.sonars]
-        return self._model.match_costs(self._mounts, cands, rel, ranges, self.sigma_m, cap, bound)
+        return self._model.match_costs(
+            self._mounts, cands, rel, ranges, self.sigma_m, cap, bound, likely
+        )
 
     def explained(self, pose: np.ndarray, rel: np.ndarray, ranges: np.ndarray) -> tuple[int, int]:
         """(echoes the model puts within 3 sigma of the reading, echoes read) by the
@@ -156,7 +160,7 @@ class DoorModel:
         (exact only near the lowest) and candidates."""
         axes = [c + np.arange(-d, d + 1e-9, d / 3) for c, d in zip(centre, step, strict=True)]
         fine = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        return self.costs(fine, rel, ranges, bound=1.0), fine
+        return self.costs(fine, rel, ranges, bound=1.0, likely=(centre, step)), fine
 
     def locate(
         self,
@@ -201,7 +205,7 @@ class DoorModel:
         # is among them).
         rel3, ranges3 = rel[::-stride][::-1], ranges[::-stride][::-1]
         if minima > 1:
-            coarse = self.costs(cands, rel3, ranges3, bound=3.0)
+            coarse = self.costs(cands, rel3, ranges3, bound=3.0, likely=(guess, step))
             shape = tuple(len(a) for a in axes)
             grid = coarse.reshape(shape)
             local = np.flatnonzero(grid == minimum_filter(grid, size=3, mode="nearest"))
@@ -213,7 +217,7 @@ class DoorModel:
             coarse = np.array([c[k] for (c, _), k in zip(refined, best_each, strict=True)])
             cands = np.array([f[k] for (_, f), k in zip(refined, best_each, strict=True)])
         else:
-            coarse = self.costs(cands, rel3, ranges3, bound=1.0 + ambiguity)
+            coarse = self.costs(cands, rel3, ranges3, bound=1.0 + ambiguity, likely=(guess, step))
         best = cands[int(np.argmin(coarse))]
         if np.any(np.abs(best - guess) > half - edge_steps * step):
             return None  # on the edge of the search: the minimum may lie beyond it

@@ -372,6 +372,7 @@ class SonarModel:
         sigma_m: float,
         cap: float,
         bound: float = 0.0,
+        likely: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """How badly (C,) each candidate pose (C, 3) of the last of a window of readings
         explains them: ``ranges`` (K, S) of the sensors ``mounts`` (S, 3), taken at ``rel``
@@ -379,15 +380,20 @@ class SonarModel:
         reading adds min(((predicted - read) / sigma_m)^2, cap), or ``cap`` when only one of
         the two has an echo (every segment, no broad phase). With ``bound`` > 0 only the
         costs within ``bound`` times the lowest are computed, exactly; the others are ``inf``,
-        found sooner (for a search that needs the minimum and its near rivals). Every
-        ``_FIRST_EVERY``-th candidate is scored first: one near the minimum among them lets
-        the rest stop early."""
+        found sooner (for a search that needs the minimum and its near rivals). The sooner a
+        candidate near the minimum is scored, the sooner the rest stop: with ``likely``, a
+        pose (3,) and a scale (3,), in order of the distance from that pose in units of the
+        scale (a search's guess and step); without it, every ``_FIRST_EVERY``-th candidate
+        first. The costs are the same in any order."""
         if 0.0 < bound < 1.0:
             raise ValueError(f"bound {bound}: below 1 it could cut the minimum itself short")
         cands = np.ascontiguousarray(cands, dtype=float).reshape(-1, 3)
         out = np.empty(len(cands))
         order = np.arange(len(cands))
-        if bound > 0.0:
+        if bound > 0.0 and likely is not None:
+            pose, scale = (np.asarray(a, dtype=float) for a in likely)
+            order = np.argsort((((cands - pose) / scale) ** 2).sum(axis=1), kind="stable")
+        elif bound > 0.0:
             first = order[::_FIRST_EVERY]
             order = np.concatenate([first, np.delete(order, first)])
         _match_kernel(
