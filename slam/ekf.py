@@ -585,12 +585,8 @@ def _echo_kernel(x, y, th, mount_xy, mount_yaw, walls, half, inc_max, r_min, r_m
             # Beyond the incidence limit cos e may reach 0: those ranges are dropped below.
             ce = math.cos(min(e, inc_max))
             rho = d / ce
-            # The reflecting point: the foot of the perpendicular, or along the cone's nearer
-            # edge.
-            if abs(phi) > half:
-                ray = psi + math.copysign(half, phi)
-            else:
-                ray = psi + phi
+            # The reflecting point: along the cone's nearer edge, or the perpendicular's foot.
+            ray = psi + math.copysign(half, phi) if abs(phi) > half else psi + phi
             px, py = sx + rho * math.cos(ray), sy + rho * math.sin(ray)
             t = -px * sa + py * ca
             out[1, i, j] = -f * ca / ce

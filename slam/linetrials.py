@@ -15,13 +15,20 @@ drift between a return and now.
 
 A line is a true positive if some true segment lies within ``tol_deg`` and ``tol_m`` of it and
 overlaps its extent; otherwise it is a false positive. For true positives with at least 20
-supporting points the angle and distance errors are collected.
+supporting points the angle and distance errors are collected. The same is reported for the
+lines the localiser's EKF would take (at least ``update_min_points`` returns and
+``update_min_length_m`` long), and each false positive is put down to the overlapping true
+segment nearest to it (in units of the tolerances): its angle off (the distance within
+``tol_m``: mostly short lines), its distance off (the angle within ``tol_deg``: a face in front
+of another, an echo smear), or no surface within both (on the default mission mostly short
+lines across a corner or an edge, whose returns all come from one point).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,16 +46,30 @@ from slam.segment import SegmentConfig, ransac, split_and_merge
 METHODS = ("hough", "ransac", "split_merge")
 
 
+FP_CAUSES = ("angle", "distance", "no surface")
+
+
 @dataclass
 class MethodStats:
+    """One segmenter's lines: how many, the false positives and their causes (``FP_CAUSES``),
+    and the true positives' angle [rad] and distance [m] errors."""
+
     lines: int = 0
     false_positives: int = 0
-    alpha_err: list[float] | None = None
-    r_err: list[float] | None = None
+    alpha_err: list[float] = field(default_factory=list)
+    r_err: list[float] = field(default_factory=list)
+    causes: Counter = field(default_factory=Counter)
 
-    def __post_init__(self):
-        self.alpha_err = [] if self.alpha_err is None else self.alpha_err
-        self.r_err = [] if self.r_err is None else self.r_err
+    def add(self, truth: tuple[str, float, float], min_points: int, n_points: int) -> None:
+        """Count one line judged by ``_judge``; its errors are kept with ``min_points``."""
+        kind, da, dr = truth
+        self.lines += 1
+        if kind != "true":
+            self.false_positives += 1
+            self.causes[kind] += 1
+        elif n_points >= min_points:
+            self.alpha_err.append(da)
+            self.r_err.append(dr)
 
     def row(self, name: str) -> dict:
         a, r = np.degrees(np.array(self.alpha_err)), np.array(self.r_err)
@@ -61,6 +82,7 @@ class MethodStats:
             "sigma_alpha_deg": float(np.std(a)) if len(a) else math.nan,
             "r_bias_m": float(np.mean(r)) if len(r) else math.nan,
             "sigma_r_m": float(np.std(r)) if len(r) else math.nan,
+            **{f"fp_{c.replace(' ', '_')}": self.causes[c] for c in FP_CAUSES},
         }
 
 
@@ -90,20 +112,30 @@ def _seg_dist(p, q) -> float:
     return float(np.hypot(*(p + t * d)))
 
 
-def _match(line: Line, truths, tol_alpha: float, tol_r: float):
-    """The true (alpha, r) error of the best overlapping true segment, or None."""
-    best = None
+def _judge(line: Line, truths, tol_alpha: float, tol_r: float) -> tuple[str, float, float]:
+    """("true", angle error, distance error) against the overlapping true segment within the
+    tolerances nearest in distance; otherwise a false positive's cause (``FP_CAUSES``) and its
+    errors against the overlapping segment nearest in tolerance units (nan: none overlaps,
+    counted as "no surface")."""
+    best, near = None, None
     along = np.array([-math.sin(line.alpha), math.cos(line.alpha)])
     for alpha, r, ends in truths:
-        da = geo.wrap_angle(line.alpha - alpha)
-        if abs(da) > tol_alpha or abs(line.r - r) > tol_r:
-            continue
         t = ends @ along
         if t.max() < line.t0 - 0.1 or t.min() > line.t1 + 0.1:
             continue
-        if best is None or abs(line.r - r) < abs(best[1]):
-            best = (da, line.r - r)
-    return best
+        da, dr = geo.wrap_angle(line.alpha - alpha), line.r - r
+        off = max(abs(da) / tol_alpha, abs(dr) / tol_r)
+        if off <= 1.0 and (best is None or abs(dr) < abs(best[2])):
+            best = ("true", da, dr)
+        if near is None or off < near[0]:
+            near = (off, da, dr)
+    if best is not None:
+        return best
+    if near is None:
+        return ("no surface", math.nan, math.nan)
+    _, da, dr = near
+    angle_off, r_off = abs(da) > tol_alpha, abs(dr) > tol_r
+    return ("no surface" if angle_off and r_off else "angle" if angle_off else "distance", da, dr)
 
 
 def evaluate(
@@ -114,7 +146,9 @@ def evaluate(
     tol_m: float = 0.05,
     max_steps: int | None = None,
     registration: str = "odometry",
-) -> dict[str, MethodStats]:
+) -> tuple[dict[str, MethodStats], dict[str, MethodStats]]:
+    """The segmenters' statistics over all their lines, and over the lines the EKF would take
+    (``markdown`` prints both)."""
     if registration not in ("odometry", "true"):
         raise ValueError(f"registration must be 'odometry' or 'true', not {registration!r}")
     cfg = RunConfig() if max_steps is None else RunConfig(duration_s=max_steps * 0.05)
@@ -123,6 +157,7 @@ def evaluate(
     scene, robot, loc = prepared.scene, cfg.robot, cfg.localisation
     seg = SegmentConfig(min_points=loc.segment.min_points, min_length_m=loc.segment.min_length_m)
     stats = {m: MethodStats() for m in METHODS}
+    usable = {m: MethodStats() for m in METHODS}
     rng_methods = np.random.default_rng(seed0)
     no_drift = np.zeros((3, 3))
     for run in range(n_runs):
@@ -152,45 +187,49 @@ def evaluate(
             }
             truths = _true_lines_base(scene, frame.true_pose, 4.0)
             for name, lines in found.items():
-                st = stats[name]
                 for ln in lines:
-                    st.lines += 1
-                    m = _match(ln, truths, math.radians(tol_deg), tol_m)
-                    if m is None:
-                        st.false_positives += 1
-                    elif ln.n_points >= 20:
-                        st.alpha_err.append(m[0])
-                        st.r_err.append(m[1])
-    return stats
+                    truth = _judge(ln, truths, math.radians(tol_deg), tol_m)
+                    stats[name].add(truth, 20, ln.n_points)
+                    if (
+                        ln.n_points >= loc.update_min_points
+                        and ln.length >= loc.update_min_length_m
+                    ):
+                        usable[name].add(truth, 0, ln.n_points)
+    return stats, usable
 
 
-def markdown(stats: dict[str, MethodStats]) -> str:
-    header = [
-        "segmenter",
-        "lines",
-        "false positives",
-        "walls with >= 20 points",
-        "alpha bias",
-        "sigma_alpha",
-        "r bias",
-        "sigma_r",
-    ]
-    rows = []
-    for name, st in stats.items():
-        r = st.row(name)
-        rows.append(
-            [
-                name,
-                r["lines"],
-                f"{100 * r['false_positive_rate']:.0f} %",
-                r["n_walls_20pts"],
-                f"{r['alpha_bias_deg']:+.2f} deg",
-                f"{r['sigma_alpha_deg']:.2f} deg",
-                f"{100 * r['r_bias_m']:+.2f} cm",
-                f"{100 * r['sigma_r_m']:.2f} cm",
-            ]
-        )
-    return markdown_table(header, rows)
+def markdown(
+    stats: tuple[dict[str, MethodStats], dict[str, MethodStats]], min_points: int = 30
+) -> str:
+    """Two tables: every line (errors over true positives with >= 20 points), and the lines
+    the EKF would take (errors over all their true positives); the false positives' causes."""
+    out = []
+    for title, counted, table in (
+        ("all lines", "walls with >= 20 points", stats[0]),
+        (f"lines the EKF would take (>= {min_points} points and long enough)", "walls", stats[1]),
+    ):
+        header = ["segmenter", "lines", "false positives"]
+        header += ["of them: angle off / distance off / no surface", counted]
+        header += ["alpha bias", "sigma_alpha", "r bias", "sigma_r"]
+        rows = []
+        for name, st in table.items():
+            r = st.row(name)
+            causes = " / ".join(str(st.causes[c]) for c in FP_CAUSES)
+            rows.append(
+                [
+                    name,
+                    r["lines"],
+                    f"{100 * r['false_positive_rate']:.0f} %",
+                    causes,
+                    r["n_walls_20pts"],
+                    f"{r['alpha_bias_deg']:+.2f} deg",
+                    f"{r['sigma_alpha_deg']:.2f} deg",
+                    f"{100 * r['r_bias_m']:+.2f} cm",
+                    f"{100 * r['sigma_r_m']:.2f} cm",
+                ]
+            )
+        out.append(f"{title}:\n\n" + markdown_table(header, rows))
+    return "\n\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.runs <= 0 or args.every <= 0:
         p.error("--runs and --every must be positive")
-    print(markdown(evaluate(args.runs, args.every, registration=args.registration)))
+    stats = evaluate(args.runs, args.every, registration=args.registration)
+    print(markdown(stats, RunConfig().localisation.update_min_points))
     return 0
 
 

@@ -293,7 +293,7 @@ def test_match_costs_with_a_bound_keep_the_minimum_and_its_near_rivals_exact(adv
     assert np.all(np.isinf(cut[~near]))
     flip = model.match_costs(mounts, cands[::-1], rel, ranges, 0.02, 4.0, bound=1.3)
     np.testing.assert_array_equal(flip, cut[::-1])
-    for likely in (last, cands[0], last + [1.0, -1.0, 0.5]):  # near the minimum or not
+    for likely in (last, cands[0], last + np.array([1.0, -1.0, 0.5])):  # near the minimum or not
         scale = np.array([0.05, 0.05, 0.03])
         got = model.match_costs(mounts, cands, rel, ranges, 0.02, 4.0, 1.3, (likely, scale))
         np.testing.assert_array_equal(got, cut)

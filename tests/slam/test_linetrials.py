@@ -6,7 +6,7 @@ from slam.linetrials import evaluate
 
 
 def test_hough_beats_axis_point_segmenters():
-    stats = evaluate(n_runs=1, every_steps=40, max_steps=1200)
+    stats, _ = evaluate(n_runs=1, every_steps=40, max_steps=1200)
     rows = {name: st.row(name) for name, st in stats.items()}
     hough, rs, sm = rows["hough"], rows["ransac"], rows["split_merge"]
     assert hough["n_walls_20pts"] >= 20
@@ -20,8 +20,23 @@ def test_true_registration_leaves_the_segmenters_own_error():
     """Registered by the true poses, the Hough walls lose the odometry's drift: their angle
     error drops below the odometry-registered one."""
     kw = dict(n_runs=1, every_steps=40, max_steps=1200)
-    odo = evaluate(**kw)["hough"].row("hough")
-    true = evaluate(**kw, registration="true")["hough"].row("hough")
+    odo = evaluate(**kw)[0]["hough"].row("hough")
+    true = evaluate(**kw, registration="true")[0]["hough"].row("hough")
     assert true["n_walls_20pts"] >= 20
     assert true["sigma_alpha_deg"] < 0.8 * odo["sigma_alpha_deg"]
     assert true["sigma_alpha_deg"] < 1.0 and true["sigma_r_m"] < 0.01
+
+
+def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_cause():
+    """The EKF takes long, well-supported lines only: far fewer of the Hough vote's are
+    false than of all its lines (most false ones are short, their angle off). Every false
+    positive is put down to one cause."""
+    stats, usable = evaluate(n_runs=1, every_steps=40, max_steps=1200)
+    for table in (stats, usable):
+        for st in table.values():
+            assert sum(st.causes.values()) == st.false_positives
+            assert st.lines >= st.false_positives + len(st.alpha_err)
+    every, taken = stats["hough"].row("hough"), usable["hough"].row("hough")
+    assert taken["lines"] >= 10 and taken["lines"] < every["lines"]
+    assert taken["false_positive_rate"] < 0.5 * every["false_positive_rate"]
+    assert taken["n_walls_20pts"] == taken["lines"] - usable["hough"].false_positives
