@@ -112,6 +112,15 @@ class NavigationConfig(StrictModel):
         "echoes sit where the old estimate put them; the nineteenth session's default; 0: "
         "never)",
     )
+    posture_restart_jump_m: float = Field(
+        0.05,
+        ge=0,
+        description="when the pose jumps against the odometry by more than this between two "
+        "periods (measured as for memory_forget_jump_m), the posture controller chooses its "
+        "driving direction again, as for a new goal: a fix that puts the goal behind the robot "
+        "then has it back up, not loop round at the turn-rate limit (the twenty-first "
+        "session's default; 0: never)",
+    )
     goal_timeout_s: float = Field(120.0, gt=0)
     stuck_s: float = Field(10.0, gt=0, description="no progress for this long = stuck")
     stuck_progress_m: float = Field(0.15, gt=0, description="progress that resets the clock")
@@ -661,8 +670,10 @@ class Navigator:
         if self.scene_check is not None and pose_cov is not None and odom_pose is not None:
             verdict = self.scene_check.update(odom_pose, ranges, est, lost)
         events: list[Event] = []
+        jump = self._jump(pose, odom_pose)
+        if jump > self.cfg.posture_restart_jump_m > 0 and self.posture.goal is not None:
+            self.posture.restart()
         if odom_pose is None or self.cfg.memory_frame == "pose":
-            jump = self._jump(pose, odom_pose)
             if jump > self.cfg.memory_forget_jump_m > 0:
                 self.memory.forget()
                 events.append(

@@ -164,6 +164,14 @@ class PostureController:
             self.cfg.tol_theta_deg if tol_theta_deg is None else tol_theta_deg
         )
 
+    def restart(self) -> None:
+        """Choose the driving direction again from the next pose, as for a new goal (goal and
+        tolerances kept). For when the pose jumps (a fix): the strong condition keeps alpha in
+        I1 only while the robot moves; a goal that a jump has put behind the robot would
+        otherwise be reached forwards, in a loop at the turn-rate limit."""
+        self._direction = 0
+        self._facing = False
+
     def _axle(self, pose: np.ndarray) -> tuple[float, float]:
         d = self._offset
         return pose[0] + d * math.cos(pose[2]), pose[1] + d * math.sin(pose[2])

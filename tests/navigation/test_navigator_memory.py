@@ -52,6 +52,23 @@ def test_the_memory_forgets_its_echoes_when_the_pose_jumps_against_the_odometry(
     assert len(nav.memory_points(0.1)) == (held if jump < 0.2 else 0)
 
 
+@pytest.mark.parametrize("jump", [0.04, 0.2])
+def test_a_jump_past_the_goal_has_the_robot_back_up_to_it(robot, jump):
+    """With ``posture_restart_jump_m`` 0.05 a correction of 0.2 m that puts the goal behind
+    the robot has the posture controller back up to it; one of 4 cm keeps its direction,
+    and so does a move the odometry explains."""
+    tasks = [Task("goal", "g", pose=np.array([5.0, 2.0, 0.0]))]
+    cfg = NavigationConfig(posture_restart_jump_m=0.05, avoider="none")
+    posture = PostureConfig(reverse_max_m=1.0)
+    nav = Navigator(tasks, robot, posture, cfg, (0, 10, 0, 10), 0.05)
+    none = np.full(robot.n_sonars, np.inf)
+    assert nav.update(np.array([4.9, 2.0, 0.0]), none, 0.0, np.array([1.0, 1.0, 0.0])).v > 0
+    odom = np.array([1.08, 1.0, 0.0])  # the robot drove 8 cm, as the pose says
+    assert nav.update(np.array([4.98, 2.0, 0.0]), none, 0.05, odom).v > 0
+    cmd = nav.update(np.array([4.98 + jump, 2.0, 0.0]), none, 0.1, odom)  # the goal behind
+    assert (cmd.v < 0) == (jump > 0.05)
+
+
 def _stamped_samples(robot, ranges, trim_deg):
     """Which of the five arc samples of US2 (index 1) the memory stamped."""
     from navigation.memory import EchoMemory

@@ -46,6 +46,22 @@ def test_reverse_when_goal_is_behind():
     assert ctl(np.array([0.0, 0.0, 0.0])).direction == 1
 
 
+def test_a_restart_backs_up_to_a_goal_a_jump_put_behind_the_robot():
+    """A fix moves the estimate 0.2 m past the goal, which was approached forwards: kept,
+    the forward direction turns at the limit with the goal behind (a loop round it); chosen
+    again (``restart``), the robot backs up to it."""
+    ctl = PostureController(PostureConfig(omega_max_rad_s=1.5, reverse_max_m=1.0))
+    goal = np.array([0.0, 0.0, math.pi])
+    ctl.set_goal(goal)
+    assert ctl(np.array([1.0, 0.0, math.pi])).direction == 1  # approached facing it
+    past = np.array([-0.2, 0.0, math.pi])  # the jump: now 0.2 m beyond it
+    kept = ctl(past)
+    assert kept.direction == 1 and abs(kept.omega) == pytest.approx(1.5)
+    ctl.restart()
+    again = ctl(past)
+    assert again.direction == -1 and again.v < 0 and abs(again.omega) < 1e-9
+
+
 def test_hundred_random_goals_in_an_empty_room(empty_room, robot):
     """Issue figure: 100 seeded starts 1-5 m from a random goal, book gains (3, 8, -1.5),
     speed limited only by the wheels, true pose: rho < 1 cm, |dtheta| < 1 deg, no reversal."""
