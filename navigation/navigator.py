@@ -163,6 +163,14 @@ class NavigationConfig(StrictModel):
     door_retries: int = Field(
         3, ge=0, description="times a blocked crossing backs off and tries again"
     )
+    door_lost_wait_s: float = Field(
+        10.0,
+        ge=0,
+        description="while the localiser says it is lost, a door step aligned in front of its "
+        "doorway stands this long before it crosses, the lost fixes going on meanwhile (a "
+        "kidnapped robot 0.8 m off had crossed into the post four times in a row; the "
+        "twenty-first session's default; 0: crosses at once)",
+    )
     place_fix_m: float = Field(
         2.0,
         ge=0,
@@ -485,6 +493,7 @@ class Navigator:
         self._pose_cov: np.ndarray | None = None
         self._lost = False
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
+        self._door_wait_since: tuple[int, float] | None = None  # (step, t) of a lost wait
         self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
         self._fix_echoes = 0  # the echoes of this period's fix window (``_place_window``)
         self._lost_centres = _lost_centres(cfg.lost_fix_rings, cfg.lost_fix_ring_m)
@@ -791,6 +800,8 @@ class Navigator:
         out.final_heading_error_deg = math.degrees(ref.heading_error)
         if ref.reached:
             if task.kind == "door":
+                if self._lost and self._door_wait(t, events):
+                    return self._command(0.0, 0.0, ref.rho, "door_wait")
                 self._behaviour.phase = "cross"
                 events.append(Event(t, "door_staged", f"aligned in front of '{task.name}'"))
                 return self._step(pose, ranges, t, events)
@@ -834,6 +845,17 @@ class Navigator:
         cmd.position_fix = self._place_fix(self._est, ranges)
         cmd.position_fix_confirm = cmd.position_fix is not None
         return cmd
+
+    def _door_wait(self, t: float, events: list[Event]) -> bool:
+        """Whether a door step aligned while lost still waits (``door_lost_wait_s`` from its
+        first period aligned and lost, once per step)."""
+        if self._door_wait_since is None or self._door_wait_since[0] != self.index:
+            self._door_wait_since = (self.index, t)
+            if self.cfg.door_lost_wait_s > 0:
+                events.append(
+                    Event(t, "door_wait", f"lost in front of '{self.current.name}': waiting")
+                )
+        return t - self._door_wait_since[1] < self.cfg.door_lost_wait_s
 
     def _place(self, pose: np.ndarray) -> tuple[DoorModel, np.ndarray] | None:
         """The model the robot can be located against on its way, with its frame: the doorway

@@ -166,11 +166,13 @@ class PostureController:
 
     def restart(self) -> None:
         """Choose the driving direction again from the next pose, as for a new goal (goal and
-        tolerances kept). For when the pose jumps (a fix): the strong condition keeps alpha in
-        I1 only while the robot moves; a goal that a jump has put behind the robot would
-        otherwise be reached forwards, in a loop at the turn-rate limit."""
+        tolerances kept), and judge again from it whether the goal is reached. For when the
+        pose jumps (a fix): the strong condition keeps alpha in I1 only while the robot
+        moves; a goal that a jump has put behind the robot would otherwise be reached
+        forwards, in a loop at the turn-rate limit."""
         self._direction = 0
         self._facing = False
+        self._reached = False
 
     def _axle(self, pose: np.ndarray) -> tuple[float, float]:
         d = self._offset

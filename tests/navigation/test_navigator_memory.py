@@ -106,3 +106,25 @@ def test_an_arc_trimmed_away_whole_is_stamped_whole(robot):
     ranges = np.full(robot.n_sonars, np.inf)
     ranges[1] = 0.6
     assert _stamped_samples(robot, ranges, 40.0) == [True] * 5
+
+
+@pytest.mark.parametrize("lost", [False, True])
+def test_a_lost_robot_waits_in_front_of_a_doorway_before_it_crosses(robot, lost):
+    """Aligned in front of a doorway while the localiser says it is lost, the door step
+    stands ``door_lost_wait_s`` (the lost fixes going on), then crosses; not lost, it crosses
+    at once."""
+    from navigation.navigator import Doorway
+
+    opening = np.array([[5.0, 3.0], [5.8, 3.0]])
+    tasks = [Task("door", "d", door=Doorway("d", opening, 0.15))]
+    cfg = NavigationConfig(door_lost_wait_s=2.0, avoider="none")
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
+    none, cov = np.full(robot.n_sonars, np.inf), np.eye(3) * 1e-4
+    staging = np.array([5.4, 3.0 - cfg.door_staging_m, np.pi / 2])
+    modes = []
+    for k in range(60):  # 3 s standing at the staging pose
+        cmd = nav.update(staging, none, 0.05 * k, staging, cov, lost)
+        modes.append(cmd.mode)
+    waited = modes.count("door_wait")
+    assert waited == (40 if lost else 0)  # 2 s of 0.05 s periods
+    assert modes[-1] == "door"  # crossing

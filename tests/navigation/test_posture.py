@@ -60,6 +60,9 @@ def test_a_restart_backs_up_to_a_goal_a_jump_put_behind_the_robot():
     ctl.restart()
     again = ctl(past)
     assert again.direction == -1 and again.v < 0 and abs(again.omega) < 1e-9
+    assert ctl(goal).reached and ctl(past).reached  # reached is kept ...
+    ctl.restart()
+    assert not ctl(past).reached  # ... until a restart judges it again
 
 
 def test_hundred_random_goals_in_an_empty_room(empty_room, robot):
