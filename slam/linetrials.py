@@ -198,15 +198,15 @@ def evaluate(
     return stats, usable
 
 
-def markdown(
-    stats: tuple[dict[str, MethodStats], dict[str, MethodStats]], min_points: int = 30
-) -> str:
+def markdown(stats: tuple[dict[str, MethodStats], dict[str, MethodStats]]) -> str:
     """Two tables: every line (errors over true positives with >= 20 points), and the lines
     the EKF would take (errors over all their true positives); the false positives' causes."""
+    loc = RunConfig().localisation  # the thresholds ``evaluate`` took them with
+    taken = f">= {loc.update_min_points} points, >= {loc.update_min_length_m:g} m"
     out = []
     for title, counted, table in (
         ("all lines", "walls with >= 20 points", stats[0]),
-        (f"lines the EKF would take (>= {min_points} points and long enough)", "walls", stats[1]),
+        (f"lines the EKF would take ({taken})", "walls", stats[1]),
     ):
         header = ["segmenter", "lines", "false positives"]
         header += ["of them: angle off / distance off / no surface", counted]
@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs <= 0 or args.every <= 0:
         p.error("--runs and --every must be positive")
     stats = evaluate(args.runs, args.every, registration=args.registration)
-    print(markdown(stats, RunConfig().localisation.update_min_points))
+    print(markdown(stats))
     return 0
 
 
