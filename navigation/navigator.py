@@ -680,7 +680,7 @@ class Navigator:
             verdict = self.scene_check.update(odom_pose, ranges, est, lost)
         events: list[Event] = []
         jump = self._jump(pose, odom_pose)
-        if jump > self.cfg.posture_restart_jump_m > 0 and self.posture.goal is not None:
+        if jump > self.cfg.posture_restart_jump_m > 0:
             self.posture.restart()
         if odom_pose is None or self.cfg.memory_frame == "pose":
             if jump > self.cfg.memory_forget_jump_m > 0:

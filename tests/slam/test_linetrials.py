@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import pytest
+
 from slam.linetrials import evaluate
 
+KW = dict(n_runs=1, every_steps=40, max_steps=1200)
 
-def test_hough_beats_axis_point_segmenters():
-    stats, _ = evaluate(n_runs=1, every_steps=40, max_steps=1200)
+
+@pytest.fixture(scope="module")
+def odometry_registered():
+    """One short replay registered by odometry, shared by the tests that read it."""
+    return evaluate(**KW)
+
+
+def test_hough_beats_axis_point_segmenters(odometry_registered):
+    stats, _ = odometry_registered
     rows = {name: st.row(name) for name, st in stats.items()}
     hough, rs, sm = rows["hough"], rows["ransac"], rows["split_merge"]
     assert hough["n_walls_20pts"] >= 20
@@ -16,22 +26,23 @@ def test_hough_beats_axis_point_segmenters():
     assert abs(hough["r_bias_m"]) < abs(rs["r_bias_m"])  # axis points sit in front of walls
 
 
-def test_true_registration_leaves_the_segmenters_own_error():
+def test_true_registration_leaves_the_segmenters_own_error(odometry_registered):
     """Registered by the true poses, the Hough walls lose the odometry's drift: their angle
     error drops below the odometry-registered one."""
-    kw = dict(n_runs=1, every_steps=40, max_steps=1200)
-    odo = evaluate(**kw)[0]["hough"].row("hough")
-    true = evaluate(**kw, registration="true")[0]["hough"].row("hough")
+    odo = odometry_registered[0]["hough"].row("hough")
+    true = evaluate(**KW, registration="true")[0]["hough"].row("hough")
     assert true["n_walls_20pts"] >= 20
     assert true["sigma_alpha_deg"] < 0.8 * odo["sigma_alpha_deg"]
     assert true["sigma_alpha_deg"] < 1.0 and true["sigma_r_m"] < 0.01
 
 
-def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_cause():
+def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_cause(
+    odometry_registered,
+):
     """The EKF takes long, well-supported lines only: far fewer of the Hough vote's are
-    false than of all its lines (most false ones are short, their angle off). Every false
-    positive is put down to one cause."""
-    stats, usable = evaluate(n_runs=1, every_steps=40, max_steps=1200)
+    false than of all its lines (most false ones are short). Every false positive is put
+    down to one cause."""
+    stats, usable = odometry_registered
     for table in (stats, usable):
         for st in table.values():
             assert sum(st.causes.values()) == st.false_positives
