@@ -1,8 +1,9 @@
 """How good are the wall segmenters on simulated sonar data? ``python -m slam.linetrials``.
 
-The default mission's wheel commands (seed 0) are replayed through the simulator with other
-seeds (so the sonar and slip noise differ; the path stays close); the scan buffer is registered
-by odometry exactly as the localiser does. Every ``every_steps`` the buffer is segmented by
+The default mission's wheel commands (seed 0; or a configuration's, ``--config``) are replayed
+through the simulator with other seeds (so the sonar and slip noise differ; the path stays
+close); the scan buffer is registered by odometry exactly as the localiser does. Every
+``every_steps`` the buffer is segmented by
 
 - ``hough``: the sonar Hough vote with tangent points (``slam.hough``),
 - ``ransac``: RANSAC on the echoes placed on their beam axes,
@@ -33,14 +34,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim import geometry as geo
-from sim.cli import OneLineParser, markdown_table
+from sim.cli import OneLineParser, fail, markdown_table
+from sim.scene import SceneError
 from sim.simulator import Simulator
 from slam import pipeline
-from slam.config import RunConfig
+from slam.config import ConfigError, RunConfig, load_config
 from slam.hough import hough_lines
 from slam.lines import Line
 from slam.odometry import Odometry
-from slam.scan import ScanBuffer
+from slam.scan import ScanBuffer, ScanConfig
 from slam.segment import SegmentConfig, ransac, split_and_merge
 
 METHODS = ("hough", "ransac", "split_merge")
@@ -146,12 +148,19 @@ def evaluate(
     tol_m: float = 0.05,
     max_steps: int | None = None,
     registration: str = "odometry",
+    cfg: RunConfig | None = None,
+    scan: ScanConfig | None = None,
 ) -> tuple[dict[str, MethodStats], dict[str, MethodStats]]:
     """The segmenters' statistics over all their lines, and over the lines the EKF would take
-    (``markdown`` prints both)."""
+    (``markdown`` prints both). ``cfg`` (default: the defaults) gives the mission replayed
+    (its run, seed and localiser), the Hough vote, the segments' minimum size and the
+    thresholds of the lines the EKF takes; ``scan`` the buffer segmented (default: ``cfg``'s,
+    the localiser's), so that another buffer is judged on the same path."""
     if registration not in ("odometry", "true"):
         raise ValueError(f"registration must be 'odometry' or 'true', not {registration!r}")
-    cfg = RunConfig() if max_steps is None else RunConfig(duration_s=max_steps * 0.05)
+    cfg = cfg or RunConfig()
+    if max_steps is not None:
+        cfg = cfg.model_copy(update={"duration_s": max_steps * cfg.sim.dt_s})
     prepared = pipeline.prepare(cfg)
     commands = pipeline.run(cfg, prepared=prepared).wheel_cmd
     scene, robot, loc = prepared.scene, cfg.robot, cfg.localisation
@@ -165,7 +174,7 @@ def evaluate(
         frame = sim.reset()
         odo = Odometry(robot, loc.odometry, frame.true_pose)
         odo.update(frame.wheel_angles)
-        buf = ScanBuffer(loc.scan, robot.sonar_xy, robot.sonar_yaw)
+        buf = ScanBuffer(scan or loc.scan, robot.sonar_xy, robot.sonar_yaw)
         for k, cmd in enumerate(commands):
             frame = sim.step(cmd)
             odo.update(frame.wheel_angles)
@@ -198,10 +207,13 @@ def evaluate(
     return stats, usable
 
 
-def markdown(stats: tuple[dict[str, MethodStats], dict[str, MethodStats]]) -> str:
+def markdown(
+    stats: tuple[dict[str, MethodStats], dict[str, MethodStats]], cfg: RunConfig | None = None
+) -> str:
     """Two tables: every line (errors over true positives with >= 20 points), and the lines
-    the EKF would take (errors over all their true positives); the false positives' causes."""
-    loc = RunConfig().localisation  # the thresholds ``evaluate`` took them with
+    the EKF would take (errors over all their true positives); the false positives' causes.
+    ``cfg``: the configuration ``evaluate`` took them with (default: the defaults)."""
+    loc = (cfg or RunConfig()).localisation
     taken = f">= {loc.update_min_points} points, >= {loc.update_min_length_m:g} m"
     out = []
     for title, counted, table in (
@@ -244,11 +256,40 @@ def main(argv: list[str] | None = None) -> int:
         help="register the buffer by odometry, as the localiser does, or by the true poses "
         "(the segmenter's own error)",
     )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="run configuration YAML (default: the defaults): its mission and seed are "
+        "replayed, with its scan buffer, Hough vote and line thresholds",
+    )
+    p.add_argument(
+        "--buffer-m",
+        type=float,
+        metavar="M",
+        help="segment a buffer of this much travel instead of the localiser's (same path)",
+    )
+    p.add_argument(
+        "--buffer-turn-rad",
+        type=float,
+        metavar="RAD",
+        help="... and of this much turning",
+    )
     args = p.parse_args(argv)
     if args.runs <= 0 or args.every <= 0:
         p.error("--runs and --every must be positive")
-    stats = evaluate(args.runs, args.every, registration=args.registration)
-    print(markdown(stats))
+    try:
+        cfg = load_config(args.config)
+    except (SceneError, ConfigError) as e:
+        return fail(str(e))
+    scan = cfg.localisation.scan
+    for flag, key in (("buffer_m", "length_m"), ("buffer_turn_rad", "turn_rad")):
+        value = getattr(args, flag)
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                p.error(f"--{flag.replace('_', '-')} must be a positive number, not {value}")
+            scan = scan.model_copy(update={key: value})
+    stats = evaluate(args.runs, args.every, registration=args.registration, cfg=cfg, scan=scan)
+    print(markdown(stats, cfg))
     return 0
 
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
-from slam.linetrials import evaluate
+from slam.config import RunConfig
+from slam.linetrials import evaluate, main, markdown
 
 KW = dict(n_runs=1, every_steps=40, max_steps=1200)
 
@@ -51,3 +54,30 @@ def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_caus
     assert taken["lines"] >= 10 and taken["lines"] < every["lines"]
     assert taken["false_positive_rate"] < 0.5 * every["false_positive_rate"]
     assert taken["n_walls_20pts"] == taken["lines"] - usable["hough"].false_positives
+
+
+def test_another_buffer_is_judged_on_the_same_path_with_the_configured_thresholds(
+    odometry_registered,
+):
+    """``scan`` is the buffer segmented: a quarter turn of returns instead of the default's
+    (the replayed path is the same) gives the Hough vote fewer lines. ``cfg``'s thresholds
+    pick the lines the EKF would take, and the second table says which."""
+    cfg = RunConfig.model_validate({"localisation": {"update_min_points": 25}})
+    scan = cfg.localisation.scan.model_copy(update={"turn_rad": math.pi / 2})
+    tables = evaluate(**KW, cfg=cfg, scan=scan)
+    assert 0 < tables[0]["hough"].lines < odometry_registered[0]["hough"].lines
+    assert tables[1]["hough"].lines > odometry_registered[1]["hough"].lines * 0.5
+    assert "lines the EKF would take (>= 25 points" in markdown(tables, cfg)
+
+
+def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("localisation:\n  scan:\n    turn_rad: -1\n")
+    assert main(["--config", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "localisation.scan.turn_rad" in err[0]
+    with pytest.raises(SystemExit) as stop:
+        main(["--buffer-turn-rad", "nan"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--buffer-turn-rad must be a positive number" in err[0]
