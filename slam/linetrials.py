@@ -2,7 +2,8 @@
 
 The default mission's wheel commands (seed 0; or a configuration's, ``--config``) are replayed
 through the simulator with other seeds (so the sonar and slip noise differ; the path stays
-close); the scan buffer is registered by odometry exactly as the localiser does. Every
+close); the scan buffer is registered by odometry and limited exactly as the localiser's (its
+tracking limits from the moment the replayed run found F0). Every
 ``every_steps`` the buffer is segmented by
 
 - ``hough``: the sonar Hough vote with tangent points (``slam.hough``),
@@ -155,14 +156,16 @@ def evaluate(
     (``markdown`` prints both). ``cfg`` (default: the defaults) gives the mission replayed
     (its run, seed and localiser), the Hough vote, the segments' minimum size and the
     thresholds of the lines the EKF takes; ``scan`` the buffer segmented (default: ``cfg``'s,
-    the localiser's), so that another buffer is judged on the same path."""
+    the localiser's), so that another buffer is judged on the same path. As the localiser's,
+    the buffer keeps its tracking limits from the moment the replayed run found F0."""
     if registration not in ("odometry", "true"):
         raise ValueError(f"registration must be 'odometry' or 'true', not {registration!r}")
     cfg = cfg or RunConfig()
     if max_steps is not None:
         cfg = cfg.model_copy(update={"duration_s": max_steps * cfg.sim.dt_s})
     prepared = pipeline.prepare(cfg)
-    commands = pipeline.run(cfg, prepared=prepared).wheel_cmd
+    replayed = pipeline.run(cfg, prepared=prepared)
+    commands = replayed.wheel_cmd
     scene, robot, loc = prepared.scene, cfg.robot, cfg.localisation
     seg = SegmentConfig(min_points=loc.segment.min_points, min_length_m=loc.segment.min_length_m)
     stats = {m: MethodStats() for m in METHODS}
@@ -175,8 +178,12 @@ def evaluate(
         odo = Odometry(robot, loc.odometry, frame.true_pose)
         odo.update(frame.wheel_angles)
         buf = ScanBuffer(scan or loc.scan, robot.sonar_xy, robot.sonar_yaw)
+        tracking = False
         for k, cmd in enumerate(commands):
             frame = sim.step(cmd)
+            if not tracking and frame.t >= replayed.f0_found_t:
+                buf.track()  # as the localiser's buffer, once F0 was found (never if it wasn't)
+                tracking = True
             odo.update(frame.wheel_angles)
             pose, cov = (
                 (odo.pose, odo.cov) if registration == "odometry" else (frame.true_pose, no_drift)
@@ -247,7 +254,7 @@ def markdown(
 def main(argv: list[str] | None = None) -> int:
 
     p = OneLineParser(prog="python -m slam.linetrials", description=__doc__.split("\n")[0])
-    p.add_argument("--runs", type=int, default=5, help="replays of the default mission")
+    p.add_argument("--runs", type=int, default=5, help="replays of the mission")
     p.add_argument("--every", type=int, default=40, help="segment the buffer every N steps")
     p.add_argument(
         "--registration",
@@ -266,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         "--buffer-m",
         type=float,
         metavar="M",
-        help="segment a buffer of this much travel instead of the localiser's (same path)",
+        help="segment a buffer of this much travel all along the same path (default: the "
+        "localiser's, which is shorter once F0 is known)",
     )
     p.add_argument(
         "--buffer-turn-rad",
@@ -287,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None:
             if not (math.isfinite(value) and value > 0):
                 p.error(f"--{flag.replace('_', '-')} must be a positive number, not {value}")
-            scan = scan.model_copy(update={key: value})
+            scan = scan.model_copy(update={key: value, f"track_{key}": value})
     stats = evaluate(args.runs, args.every, registration=args.registration, cfg=cfg, scan=scan)
     print(markdown(stats, cfg))
     return 0

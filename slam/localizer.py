@@ -453,6 +453,7 @@ class Localizer:
                 t = m.along(geo.transform_points(pose_f0, wall.endpoints()))
                 m.t0, m.t1 = float(t.min()), float(t.max())
         self.f0_from_odom = geo.compose(pose_f0, geo.inverse(self.odometry.pose))
+        self.buffer.track()
 
     @property
     def walls_added(self) -> int:

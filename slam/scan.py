@@ -5,10 +5,12 @@ base frame. Its covariance has the range noise along the beam and the cone's ang
 uncertainty across it: a reflector anywhere in the +/-15 deg cone is equally likely, so the
 bearing's standard deviation is 30 deg / sqrt(12) (a uniform distribution of that width).
 
-The buffer keeps the points of the last ``length_m`` of travel and ``turn_rad`` of turning,
-each stored in the odometry frame with the odometry pose it was taken at. Expressed in the
-current base frame, an old point also carries the odometry drift accumulated since it was
-taken (the growth of the dead-reckoning covariance over that interval, mapped to the point).
+The buffer keeps the points of the last ``length_m`` of travel and ``turn_rad`` of turning
+(``track_length_m`` and ``track_turn_rad`` once the localiser tracks the pose in F0:
+``ScanBuffer.track``), each stored in the odometry frame with the odometry pose it was taken
+at. Expressed in the current base frame, an old point also carries the odometry drift
+accumulated since it was taken (the growth of the dead-reckoning covariance over that
+interval, mapped to the point).
 """
 
 from __future__ import annotations
@@ -29,8 +31,28 @@ from sim.strict import StrictModel
 class ScanConfig(StrictModel):
     """How many sonar points the buffer keeps and how uncertain each is."""
 
-    length_m: float = Field(3.0, gt=0, description="travel covered by the buffer")
-    turn_rad: float = Field(2 * math.pi + 0.5, gt=0, description="turning covered by the buffer")
+    length_m: float = Field(
+        3.0, gt=0, description="travel covered by the buffer while F0 is sought"
+    )
+    turn_rad: float = Field(
+        2 * math.pi + 0.5,
+        gt=0,
+        description="turning covered by the buffer while F0 is sought (its corner's two walls "
+        "are seen a quarter turn apart or more)",
+    )
+    # Measured in the twenty-second session (docs/localisation.md, its first bullet): the Hough
+    # walls' sigma_alpha on the odometry-registered buffer, 1.26 deg with 3 m and 2 pi + 0.5
+    # kept all along, is 1.01 deg with these (0.88 deg on the lines the EKF takes); the tours'
+    # EKF ATE is the same (0.057 m median over 40 seeds), the sweep's final heading better.
+    track_length_m: float | None = Field(
+        1.5,
+        gt=0,
+        description="travel covered once the pose is tracked in F0: the odometry's heading "
+        "walk bends the walls of a longer stretch (None: length_m)",
+    )
+    track_turn_rad: float | None = Field(
+        math.pi / 2, gt=0, description="... and turning (None: turn_rad)"
+    )
     sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per point")
     cone_full_angle_deg: float = Field(30.0, gt=0, lt=180)
     max_points: int = Field(4000, ge=16)
@@ -123,6 +145,21 @@ class ScanBuffer:
         self._last_pose: np.ndarray | None = None
         self._readings = 0
         self._stacked: _Stacked | None = None  # the entries' arrays as of the last points()
+        self.length_m, self.turn_rad = cfg.length_m, cfg.turn_rad
+
+    def limit(self, length_m: float, turn_rad: float) -> None:
+        """Keep the points of the last ``length_m`` of travel and ``turn_rad`` of turning from
+        now on (those beyond go at once)."""
+        self.length_m, self.turn_rad = length_m, turn_rad
+        self._trim()
+
+    def track(self) -> None:
+        """The limits of tracking (``track_length_m``, ``track_turn_rad``) from now on."""
+        c = self.cfg
+        self.limit(
+            c.length_m if c.track_length_m is None else c.track_length_m,
+            c.turn_rad if c.track_turn_rad is None else c.track_turn_rad,
+        )
 
     def __len__(self) -> int:
         return self._n_points
@@ -156,13 +193,16 @@ class ScanBuffer:
                 )
             )
             self._n_points += len(pts)
+        self._trim()
+        self._readings += 1
+
+    def _trim(self) -> None:
         while self._entries and (
-            self._travelled - self._entries[0].travelled > self.cfg.length_m
-            or self._turned - self._entries[0].turned > self.cfg.turn_rad
+            self._travelled - self._entries[0].travelled > self.length_m
+            or self._turned - self._entries[0].turned > self.turn_rad
             or len(self) > self.cfg.max_points
         ):
             self._n_points -= len(self._entries.popleft().pts_odom)
-        self._readings += 1
 
     def points(self, odom_pose: np.ndarray, odom_cov: np.ndarray) -> BufferPoints:
         """All buffered points in the current base frame, with covariances that include the

@@ -99,3 +99,30 @@ def test_the_incremental_stack_is_the_stack_of_every_entry(robot):
                 assert np.array_equal(getattr(got, name), getattr(want, name)), (k, name)
             checked += 1
     assert checked > 200
+
+
+def test_tracking_limits_drop_the_older_points_at_once_and_from_then_on(robot):
+    # A turn in place: one return per reading, 0.1 rad apart. While F0 is sought the buffer
+    # keeps 2 pi + 0.5 of turning; tracking keeps a quarter turn.
+    buf = ScanBuffer(ScanConfig(), robot.sonar_xy, robot.sonar_yaw)
+    ranges = np.full(16, np.inf)
+    ranges[3] = 0.5
+    cov = np.zeros((3, 3))
+    for k in range(80):  # 7.9 rad turned
+        buf.add(np.array([0.0, 0.0, 0.1 * k]), cov, ranges)
+    assert len(buf) == 68  # the readings of the last 6.78 rad: 6.7 of them apart, and now
+    buf.track()
+    assert len(buf) == 16  # those of the last pi / 2: 1.5 rad apart
+    for k in range(80, 120):
+        buf.add(np.array([0.0, 0.0, 0.1 * k]), cov, ranges)
+    assert len(buf) == 16
+    ages = buf.points(np.array([0.0, 0.0, 11.9]), cov).age
+    assert sorted(ages.tolist()) == list(range(16))
+    # Tracking without its own limits keeps the limits of the search.
+    same = ScanBuffer(
+        ScanConfig(track_length_m=None, track_turn_rad=None), robot.sonar_xy, robot.sonar_yaw
+    )
+    for k in range(80):
+        same.add(np.array([0.0, 0.0, 0.1 * k]), cov, ranges)
+    same.track()
+    assert len(same) == 68
