@@ -3,8 +3,8 @@
 The default mission's wheel commands (seed 0; or a configuration's, ``--config``) are replayed
 through the simulator with other seeds (so the sonar and slip noise differ; the path stays
 close); the scan buffer is registered by odometry and limited exactly as the localiser's (its
-tracking limits from the moment the replayed run found F0). Every
-``every_steps`` the buffer is segmented by
+tracking limits from the moment the replayed run found F0). Every ``every_steps`` the buffer
+is segmented by
 
 - ``hough``: the sonar Hough vote with tangent points (``slam.hough``),
 - ``ransac``: RANSAC on the echoes placed on their beam axes,
@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         metavar="M",
         help="segment a buffer of this much travel all along the same path (default: the "
-        "localiser's, which is shorter once F0 is known)",
+        "localiser's, with its own limits once F0 is known)",
     )
     p.add_argument(
         "--buffer-turn-rad",

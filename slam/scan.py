@@ -40,19 +40,17 @@ class ScanConfig(StrictModel):
         description="turning covered by the buffer while F0 is sought (its corner's two walls "
         "are seen a quarter turn apart or more)",
     )
-    # Measured in the twenty-second session (docs/localisation.md, its first bullet): the Hough
-    # walls' sigma_alpha on the odometry-registered buffer, 1.26 deg with 3 m and 2 pi + 0.5
-    # kept all along, is 1.01 deg with these (0.88 deg on the lines the EKF takes); the tours'
-    # EKF ATE is the same (0.057 m median over 40 seeds), the sweep's final heading better.
+    # An option since the twenty-second session (docs/localisation.md, its first bullet): 1.5 m
+    # and a quarter turn take the Hough walls' sigma_alpha on the odometry-registered buffer
+    # from 1.26 to 1.01 deg (0.88 deg on the lines the EKF takes) with the same tours' ATE,
+    # but a kidnapping is found later (kidnap_relocalise: 4 contacts against 2).
     track_length_m: float | None = Field(
-        1.5,
+        None,
         gt=0,
         description="travel covered once the pose is tracked in F0: the odometry's heading "
         "walk bends the walls of a longer stretch (None: length_m)",
     )
-    track_turn_rad: float | None = Field(
-        math.pi / 2, gt=0, description="... and turning (None: turn_rad)"
-    )
+    track_turn_rad: float | None = Field(None, gt=0, description="... and turning (None: turn_rad)")
     sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per point")
     cone_full_angle_deg: float = Field(30.0, gt=0, lt=180)
     max_points: int = Field(4000, ge=16)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from slam.config import RunConfig
@@ -57,14 +59,16 @@ def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_caus
 def test_another_buffer_is_judged_on_the_same_path_with_the_configured_thresholds(
     odometry_registered,
 ):
-    """``scan`` is the buffer segmented: kept at 3 m and a full turn after F0 is found
-    instead of the localiser's 1.5 m and a quarter turn (the replayed path is the same), it
-    gives the Hough vote more lines. ``cfg``'s thresholds pick the lines the EKF would take,
-    and the second table says which."""
+    """``scan`` is the buffer segmented: 1.5 m and a quarter turn after F0 is found instead
+    of the localiser's 3 m and a full turn (the replayed path is the same) give the Hough
+    vote fewer lines. ``cfg``'s thresholds pick the lines the EKF would take, and the second
+    table says which."""
     cfg = RunConfig.model_validate({"localisation": {"update_min_points": 25}})
-    scan = cfg.localisation.scan.model_copy(update={"track_length_m": None, "track_turn_rad": None})
+    scan = cfg.localisation.scan.model_copy(
+        update={"track_length_m": 1.5, "track_turn_rad": math.pi / 2}
+    )
     tables = evaluate(**KW, cfg=cfg, scan=scan)
-    assert tables[0]["hough"].lines > odometry_registered[0]["hough"].lines
+    assert 0 < tables[0]["hough"].lines < odometry_registered[0]["hough"].lines
     assert "lines the EKF would take (>= 25 points" in markdown(tables, cfg)
 
 

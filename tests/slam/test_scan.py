@@ -103,8 +103,9 @@ def test_the_incremental_stack_is_the_stack_of_every_entry(robot):
 
 def test_tracking_limits_drop_the_older_points_at_once_and_from_then_on(robot):
     # A turn in place: one return per reading, 0.1 rad apart. While F0 is sought the buffer
-    # keeps 2 pi + 0.5 of turning; tracking keeps a quarter turn.
-    buf = ScanBuffer(ScanConfig(), robot.sonar_xy, robot.sonar_yaw)
+    # keeps 2 pi + 0.5 of turning; tracking, here, a quarter turn.
+    cfg = ScanConfig(track_length_m=1.5, track_turn_rad=math.pi / 2)
+    buf = ScanBuffer(cfg, robot.sonar_xy, robot.sonar_yaw)
     ranges = np.full(16, np.inf)
     ranges[3] = 0.5
     cov = np.zeros((3, 3))
@@ -118,10 +119,8 @@ def test_tracking_limits_drop_the_older_points_at_once_and_from_then_on(robot):
     assert len(buf) == 16
     ages = buf.points(np.array([0.0, 0.0, 11.9]), cov).age
     assert sorted(ages.tolist()) == list(range(16))
-    # Tracking without its own limits keeps the limits of the search.
-    same = ScanBuffer(
-        ScanConfig(track_length_m=None, track_turn_rad=None), robot.sonar_xy, robot.sonar_yaw
-    )
+    # Tracking without its own limits (the default) keeps the limits of the search.
+    same = ScanBuffer(ScanConfig(), robot.sonar_xy, robot.sonar_yaw)
     for k in range(80):
         same.add(np.array([0.0, 0.0, 0.1 * k]), cov, ranges)
     same.track()
