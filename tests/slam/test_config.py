@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -57,6 +58,12 @@ def test_the_shipped_configs_load(path):
         assert cfg.model_copy(update={"localisation": load_config(None).localisation}) == (
             load_config(None)
         )
+    elif path.stem == "short_buffer":  # an option of the scan buffer, nothing else
+        scan = cfg.localisation.scan
+        assert (scan.track_length_m, scan.track_turn_rad) == (1.5, math.pi / 2)
+        default = load_config(None).localisation
+        assert cfg.model_copy(update={"localisation": default}) == load_config(None)
+        assert cfg.localisation.model_copy(update={"scan": default.scan}) == default
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 
