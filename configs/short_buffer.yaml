@@ -7,7 +7,8 @@
 # 0.057 m median (0.057), final heading 31 of 40 within 2 deg (30), NEES 2.76 / 3.35; the
 # 100-seed sweep 0.059 m (0.058), heading 1.17 deg (1.44), NEES 3.03 (3.31), worst run
 # 0.323 m (0.174). Not the default: the kidnapping with re-localisation had 4 contacts
-# against 2 and 358/360 goals (the divergence test sees fewer long lines of fresh returns).
+# against 2 and 358/360 goals (the divergence test sees fewer long lines of fresh returns),
+# the slip bursts 10 contacts against 4 (seeds 0-39).
 localisation:
   scan:
     track_length_m: 1.5

@@ -43,7 +43,7 @@ class ScanConfig(StrictModel):
     # An option since the twenty-second session (docs/localisation.md, its first bullet): 1.5 m
     # and a quarter turn take the Hough walls' sigma_alpha on the odometry-registered buffer
     # from 1.26 to 1.01 deg (0.88 deg on the lines the EKF takes) with the same tours' ATE,
-    # but a kidnapping is found later (kidnap_relocalise: 4 contacts against 2).
+    # but the kidnapped and slipping runs touch more often (configs/short_buffer.yaml).
     track_length_m: float | None = Field(
         None,
         gt=0,
