@@ -145,19 +145,15 @@ class ScanBuffer:
         self._stacked: _Stacked | None = None  # the entries' arrays as of the last points()
         self.length_m, self.turn_rad = cfg.length_m, cfg.turn_rad
 
-    def limit(self, length_m: float, turn_rad: float) -> None:
-        """Keep the points of the last ``length_m`` of travel and ``turn_rad`` of turning from
-        now on (those beyond go at once)."""
-        self.length_m, self.turn_rad = length_m, turn_rad
-        self._trim()
-
     def track(self) -> None:
-        """The limits of tracking (``track_length_m``, ``track_turn_rad``) from now on."""
+        """The limits of tracking (``track_length_m``, ``track_turn_rad``) from now on; the
+        points beyond them go at once."""
         c = self.cfg
-        self.limit(
-            c.length_m if c.track_length_m is None else c.track_length_m,
-            c.turn_rad if c.track_turn_rad is None else c.track_turn_rad,
-        )
+        if c.track_length_m is not None:
+            self.length_m = c.track_length_m
+        if c.track_turn_rad is not None:
+            self.turn_rad = c.track_turn_rad
+        self._trim()
 
     def __len__(self) -> int:
         return self._n_points
