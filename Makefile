@@ -23,8 +23,11 @@ $(TEST_STAMP): pyproject.toml $(RUN_STAMP) | $(PY)
 run: $(RUN_STAMP)
 	$(PY) -m slam.run $(ARGS)
 
+# The suite runs on TEST_JOBS processes (pytest-xdist; 0 runs them in one): CI has 2 cores.
+TEST_JOBS ?= 2
+
 test: $(TEST_STAMP)
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(TEST_JOBS) $(PYTEST_ARGS)
 	$(PY) -m jupytext --quiet --to ipynb notebooks/*.py
 	$(PY) -m pytest -q --nbmake notebooks/*.ipynb
 
