@@ -7,8 +7,9 @@
 # 0.057 m median (0.057), final heading 31 of 40 within 2 deg (30), NEES 2.76 / 3.35; the
 # 100-seed sweep 0.059 m (0.058), heading 1.17 deg (1.44), NEES 3.03 (3.31), worst run
 # 0.323 m (0.174). Not the default: the kidnapping with re-localisation had 4 contacts
-# against 2 and 358/360 goals (the divergence test sees fewer long lines of fresh returns),
-# the slip bursts 10 contacts against 4 (seeds 0-39).
+# against 2 and 358/360 goals, the slip bursts 10 contacts against 4 (seeds 0-39), though on
+# few seeds (seven seed-rows against eight; the divergence test fires as early with either
+# buffer: which place fixes agree after a kidnapping differs with the path).
 localisation:
   scan:
     track_length_m: 1.5
