@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -253,6 +254,13 @@ class NavigationConfig(StrictModel):
         "in a row (0: never)",
     )
     scene_check_times: int = Field(3, ge=1, description="... checks in a row")
+    fix_free_margin_m: float | None = Field(
+        0.03,
+        ge=0,
+        description="a place or lost fix is refused where the robot's footprint, shrunk by "
+        "this on every side (a right fix is a few cm off), overlaps a blocking body of the "
+        "scene file: the robot cannot stand there (None: not checked)",
+    )
     wall_follow_speed_m_s: float = Field(0.25, gt=0)
     confirm_steps: int = Field(
         1,
@@ -279,7 +287,7 @@ class StepOutcome:
     """How one mission step ended."""
 
     name: str
-    kind: str  # goal | door | scan | wall_follow
+    kind: str  # the task's: goal | via | door | scan | turn | approach | wall_follow
     status: str = "pending"  # pending | active | reached | timeout | failed | skipped
     t_start: float = math.nan
     t_end: float = math.nan
@@ -316,13 +324,16 @@ class NavCommand:
     scene_check: tuple[str, str] | None = None
 
 
+_DRIVEN_TO = ("goal", "via")  # the task kinds the posture controller drives to
+
+
 @dataclass
 class Task:
-    kind: str
+    kind: str  # goal, via (a waypoint), door, scan, turn, approach, wall_follow
     name: str
-    pose: np.ndarray | None = None  # goal posture
+    pose: np.ndarray | None = None  # goal (or waypoint) posture
     tol_m: float | None = None  # None: the posture controller's tolerance
-    tol_deg: float | None = None
+    tol_deg: float | None = None  # inf: any heading (a waypoint)
     timeout_s: float = 120.0
     door: Doorway | None = None
     scan_rad: float = 0.0
@@ -440,12 +451,16 @@ class Navigator:
         cone_half_angle_rad: float = math.radians(15.0),
         sonar: SonarConfig | None = None,
         scene_faces: np.ndarray | None = None,
+        free_pose: Callable[[np.ndarray], bool] | None = None,
     ):
         """``sonar``: the ring's model (range, cone, incidence), for the door passes'
         approach fixes (none without it). ``scene_faces``: every face (K, 3, 2: ends and
         outward normal) the scene's sonars can see, in the pose's frame, for the fixes of a
-        lost estimate (none without them)."""
+        lost estimate (none without them). ``free_pose``: whether the robot can stand at a
+        pose of that frame (its footprint clear of the scene's blocking bodies); a place or
+        lost fix where it cannot is refused (none refused without it)."""
         self.robot = robot
+        self._free_pose = free_pose
         self.sonar = sonar
         self._mounts = np.column_stack([robot.sonar_xy, robot.sonar_yaw])  # for the fixes' models
         self.cone_half_angle = (
@@ -533,7 +548,7 @@ class Navigator:
         task = self.current
         if task is None:
             return None
-        if task.kind == "goal":
+        if task.kind in _DRIVEN_TO:
             return task.name, task.pose
         if task.kind == "door" and isinstance(self._behaviour, DoorPass):
             return f"{task.name} (staging)", self._behaviour.staging
@@ -574,7 +589,7 @@ class Navigator:
             self._start(t, pose, ranges, events)
             return
         self._reset_progress(t)
-        if task.kind == "goal":
+        if task.kind in _DRIVEN_TO:
             self.posture.set_goal(task.pose, task.tol_m, task.tol_deg)
         elif task.kind == "door":
             self._behaviour = DoorPass(
@@ -616,13 +631,14 @@ class Navigator:
         )
 
     def _next_goal_on_this_side(self, door: Task, pose: np.ndarray) -> str | None:
-        """The name of the goal the door step ``door`` leads to (the next goal step, if no
-        other door step comes first) when it lies on the robot's side of the doorway already;
-        None otherwise, and when the robot stands within the wall's depth of the opening."""
+        """The name of the goal the door step ``door`` leads to (the next goal or waypoint
+        step, if no other door step comes first) when it lies on the robot's side of the
+        doorway already; None otherwise, and when the robot stands within the wall's depth of
+        the opening."""
         for task in self.tasks[self.index + 1 :]:
             if task.kind == "door":
                 return None
-            if task.kind == "goal":
+            if task.kind in _DRIVEN_TO:
                 center, normal = door_frame(door.door.opening, pose[:2])
                 if float(normal @ (center - pose[:2])) < 0.5 * door.door.depth:
                     return None
@@ -704,7 +720,7 @@ class Navigator:
                     # alone. (On the way, ``_place_fix`` tries them.)
                     window = self._place_window(est, ranges)
                     if window is not None:
-                        cmd.position_fix = self._lost_fix(est, *window)
+                        cmd.position_fix = self._possible(self._lost_fix(est, *window), t, events)
                         cmd.position_fix_confirm = cmd.position_fix is not None
                 if cmd.position_fix is not None:
                     cmd.position_fix_echoes = self._fix_echoes
@@ -746,7 +762,7 @@ class Navigator:
             how = "blocked both ways" if blocked else "done"
             events.append(Event(t, "escaped", f"escape manoeuvre {how}, resuming"))
             self._reset_progress(t)
-        if task.kind == "goal" or (task.kind == "door" and self._behaviour.phase == "approach"):
+        if task.kind in _DRIVEN_TO or (task.kind == "door" and self._behaviour.phase == "approach"):
             return self._goto(pose, ranges, t, events)
         if task.kind == "door":
             door = self._behaviour
@@ -805,14 +821,13 @@ class Navigator:
                 self._behaviour.phase = "cross"
                 events.append(Event(t, "door_staged", f"aligned in front of '{task.name}'"))
                 return self._step(pose, ranges, t, events)
-            self._finish(
-                t,
-                "reached",
-                f"goal '{task.name}' reached after "
-                f"{t - out.t_start:.1f} s (error {100 * ref.rho:.1f} cm, "
-                f"{abs(out.final_heading_error_deg):.1f} deg)",
-                events,
-            )
+            took = f"after {t - out.t_start:.1f} s (error {100 * ref.rho:.1f} cm"
+            if task.kind == "via":
+                text = f"waypoint '{task.name}' passed {took})"
+            else:
+                text = f"goal '{task.name}' reached {took}, "
+                text += f"{abs(out.final_heading_error_deg):.1f} deg)"
+            self._finish(t, "reached", text, events)
             return None
         avoider = self.cfg.avoider
         if avoider == "dwa":
@@ -842,9 +857,22 @@ class Navigator:
             cmd = self._command(ref.v, ref.omega, ref.rho, "posture")
         if self._check_stuck(progress, ranges, pose, t, events, ref.rho):
             return None
-        cmd.position_fix = self._place_fix(self._est, ranges)
+        cmd.position_fix = self._possible(self._place_fix(self._est, ranges), t, events)
         cmd.position_fix_confirm = cmd.position_fix is not None
         return cmd
+
+    def _possible(self, fix, t: float, events: list[Event]):
+        """``fix`` ((pose, covariance) or None), or None when it puts the robot where it
+        cannot stand. Beside a cupboard 0.6 m in front of the partition, the window of a lost
+        robot also fitted a pose 2-6 cm into the cupboard's end, taken, then a wrong one
+        that agreed with nothing: lost 2 m off for the rest of the tour (sweep seeds
+        2981519830 and 2926905740)."""
+        if fix is None or self._free_pose is None or self._free_pose(fix[0]):
+            return fix
+        p = fix[0]
+        where = f"({p[0]:.3f}, {p[1]:.3f}, {math.degrees(p[2]):.1f} deg)"
+        events.append(Event(t, "fix_impossible", f"place fix at {where} refused: not free"))
+        return None
 
     def _door_wait(self, t: float, events: list[Event]) -> bool:
         """Whether a door step aligned while lost still waits (``door_lost_wait_s`` from its
@@ -870,7 +898,7 @@ class Navigator:
             _, along = door.lateral_error(pose)
             near = np.hypot(*(pose[:2] - door.center)) <= radius and along <= -0.5 * door.depth
             return (door.model, door.door_pose) if near and door.model is not None else None
-        if task.kind == "goal" and nxt is not None and nxt.kind == "door":
+        if task.kind in _DRIVEN_TO and nxt is not None and nxt.kind == "door":
             centre, normal = door_frame(nxt.door.opening, task.pose[:2])
             rel = pose[:2] - centre
             if np.hypot(*rel) > radius or rel @ normal > -0.5 * nxt.door.depth:
@@ -879,7 +907,7 @@ class Navigator:
             if key not in self._place_models:
                 door_pose = np.array([*centre, math.atan2(normal[1], normal[0])])
                 self._place_models[key] = (self._door_model(nxt.door, door_pose), door_pose)
-        elif task.kind == "goal" and task.faces is not None and len(task.faces):
+        elif task.kind in _DRIVEN_TO and task.faces is not None and len(task.faces):
             if np.hypot(*(pose[:2] - task.pose[:2])) > radius:
                 return None
             key = ("goal", self.index)

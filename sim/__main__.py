@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{scene.source}: ok ({len(scene.bodies)} bodies, {len(scene.sonar)} sonar "
                 f"segments, {len(scene.blocking)} blocking segments, "
-                f"{len(scene.scene.goals_f0)} goals)"
+                f"{len(scene.scene.goals_f0)} goals, {len(scene.scene.waypoints_f0)} waypoints)"
             )
         elif args.cmd == "render":
             from sim.render import render_scene, save_png

@@ -260,8 +260,9 @@ def _inside_bounds(scene: Scene, xy) -> bool:
 def _check_free(c: CompiledScene, robot: RobotSpec, source: str) -> None:
     checks = [("start_world", c.start_pose)]
     checks += [
-        (f"goals_f0[{i}] '{g.name}'", c.f0_to_world(g.as_array()))
-        for i, g in enumerate(c.scene.goals_f0)
+        (f"{group}[{i}] '{g.name}'", c.f0_to_world(g.as_array()))
+        for group, poses in (("goals_f0", c.scene.goals_f0), ("waypoints_f0", c.scene.waypoints_f0))
+        for i, g in enumerate(poses)
     ]
     for what, pose in checks:
         if not _inside_bounds(c.scene, pose):

@@ -2,7 +2,8 @@
 
 A mission is an optional list of bootstrap behaviours, run from the start before the room
 frame F0 is known, and a list of steps run in F0: goal names (shorthand), goals with their
-tolerances, doorways to cross, scan turns, turns, wall approaches and wall following.
+tolerances, waypoints to pass through, doorways to cross, scan turns, turns, wall approaches
+and wall following.
 """
 
 from __future__ import annotations
@@ -22,6 +23,16 @@ class GoalStep(StrictModel):
     goal: str
     tolerance_m: PositiveFloat | None = None
     tolerance_deg: PositiveFloat | None = None
+    timeout_s: PositiveFloat | None = None
+
+
+class ViaStep(StrictModel):
+    """Pass through a named waypoint (the scene's ``waypoints_f0``): done once within
+    ``tolerance_m`` of it, whatever the heading. A route choice, not a goal: the robot does not
+    stop there, and the goal figures do not count it."""
+
+    via: str
+    tolerance_m: PositiveFloat = 0.25
     timeout_s: PositiveFloat | None = None
 
 
@@ -63,12 +74,15 @@ class ApproachWallStep(StrictModel):
     timeout_s: PositiveFloat | None = None
 
 
-MissionStep = str | GoalStep | DoorStep | ScanStep | WallFollowStep | TurnStep | ApproachWallStep
+MissionStep = (
+    str | GoalStep | ViaStep | DoorStep | ScanStep | WallFollowStep | TurnStep | ApproachWallStep
+)
 BootstrapStep = ScanStep | WallFollowStep | TurnStep | ApproachWallStep
 
 
 class Mission(StrictModel):
-    """A named sequence of steps: goal names (shorthand), goals, doors, scans, wall following."""
+    """A named sequence of steps: goal names (shorthand), goals, waypoints, doors, scans, turns,
+    wall approaches and wall following."""
 
     name: str
     description: str = ""

@@ -161,6 +161,8 @@ def render_scene(
             cv2.line(cv.img, cv.pt(door.opening[0]), cv.pt(door.opening[1]), _DOOR, 3, cv2.LINE_AA)
     for g in scene.scene.goals_f0:
         _draw_pose(cv, scene.f0_to_world(g.as_array()), _GOAL, g.name)
+    for w in scene.scene.waypoints_f0:  # smaller, unlabelled: a route, not a goal
+        _draw_pose(cv, scene.f0_to_world(w.as_array()), _GOAL, "", radius_m=0.1)
     _draw_pose(cv, scene.start_pose, _START, "start")
     # F0 axes, 1 m long.
     f0 = scene.f0_pose

@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from sim import geometry as geo
-from sim.mission import DoorStep, GoalStep, Mission
+from sim.mission import DoorStep, GoalStep, Mission, ViaStep
 from sim.strict import StrictModel
 
 
@@ -259,6 +259,11 @@ class Scene(StrictModel):
     f0_world: FrameF0
     start_world: Pose
     goals_f0: list[Goal] = Field(default_factory=list)
+    waypoints_f0: list[Goal] = Field(
+        default_factory=list,
+        description="named poses in F0 that missions pass through (via steps), the heading "
+        "being the way through; not goals",
+    )
     missions: list[Mission] = Field(default_factory=list)
     rooms: list[Room] = Field(default_factory=list)
     walls: list[Wall] = Field(default_factory=list)
@@ -269,19 +274,32 @@ class Scene(StrictModel):
     @model_validator(mode="after")
     def _unique_names(self) -> Scene:
         seen: set[str] = set()
-        groups = (self.walls, self.doorways, self.door_leaves, self.obstacles, self.goals_f0)
+        groups = (
+            self.walls,
+            self.doorways,
+            self.door_leaves,
+            self.obstacles,
+            self.goals_f0,
+            self.waypoints_f0,
+        )
         for group in (*groups, self.rooms):
             for item in group:
                 if item.name in seen:
                     raise ValueError(f"duplicate name '{item.name}'")
                 seen.add(item.name)
         goal_names = {g.name for g in self.goals_f0}
+        waypoint_names = {w.name for w in self.waypoints_f0}
         door_names = {d.name for d in self.doorways}
         for i, m in enumerate(self.missions):
             for j, step in enumerate(m.normalised_steps()):
                 if isinstance(step, GoalStep) and step.goal not in goal_names:
                     raise ValueError(
                         f"missions[{i}].steps[{j}]: '{step.goal}' is not one of the goals_f0 names"
+                    )
+                if isinstance(step, ViaStep) and step.via not in waypoint_names:
+                    raise ValueError(
+                        f"missions[{i}].steps[{j}]: '{step.via}' is not one of the "
+                        "waypoints_f0 names"
                     )
                 if isinstance(step, DoorStep) and step.door not in door_names:
                     raise ValueError(
@@ -338,6 +356,13 @@ class Scene(StrictModel):
                 return g
         names = ", ".join(g.name for g in self.goals_f0) or "none"
         raise KeyError(f"scene '{self.name}' has no goal '{name}' (goals: {names})")
+
+    def waypoint(self, name: str) -> Goal:
+        for w in self.waypoints_f0:
+            if w.name == name:
+                return w
+        names = ", ".join(w.name for w in self.waypoints_f0) or "none"
+        raise KeyError(f"scene '{self.name}' has no waypoint '{name}' (waypoints: {names})")
 
 
 # --------------------------------------------------------------------------------------------

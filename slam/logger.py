@@ -339,17 +339,21 @@ class RerunLogger:
                 rr.LineStrips2D(doors, colors=_COL_DOOR, radii=0.03),
                 static=True,
             )
-        goals = scene.scene.goals_f0
-        if goals:
-            gw = np.array([scene.f0_to_world(g.as_array()) for g in goals])
+        for path, poses, length, radius in (
+            ("world/scene/goals", scene.scene.goals_f0, 0.3, 0.02),
+            ("world/scene/waypoints", scene.scene.waypoints_f0, 0.15, 0.01),
+        ):
+            if not poses:
+                continue
+            gw = np.array([scene.f0_to_world(g.as_array()) for g in poses])
             rec.log(
-                "world/scene/goals",
+                path,
                 rr.Arrows2D(
                     origins=gw[:, :2],
-                    vectors=0.3 * np.column_stack([np.cos(gw[:, 2]), np.sin(gw[:, 2])]),
-                    labels=[g.name for g in goals],
+                    vectors=length * np.column_stack([np.cos(gw[:, 2]), np.sin(gw[:, 2])]),
+                    labels=[g.name for g in poses],
                     colors=_COL_GOAL,
-                    radii=0.02,
+                    radii=radius,
                 ),
                 static=True,
             )

@@ -28,7 +28,8 @@ from sim import geometry as geo
 from sim.backend import Backend
 from sim.compiled import CompiledScene, compile_scene
 from sim.coppelia import CoppeliaBackend, CoppeliaError
-from sim.mission import ApproachWallStep, DoorStep, GoalStep, ScanStep, TurnStep
+from sim.mission import ApproachWallStep, DoorStep, GoalStep, ScanStep, TurnStep, ViaStep
+from sim.robot import RobotSpec
 from sim.scene import load_scene, resolve_scene_path
 from sim.simulator import Simulator
 from slam import metrics as mx
@@ -141,6 +142,7 @@ class RunResult:
             out["door_fixes_fused"] = self.door_fixes.get("fused", 0)
             out["door_fixes_relocalised"] = self.door_fixes.get("relocalised", 0)
             out["place_fixes_refused"] = self.door_fixes.get("refused", 0)
+            out["place_fixes_not_free"] = self.door_fixes.get("not_free", 0)
             out["divergences"] = self.divergences
             out["heading_relocalisations"] = self.heading_relocalisations
             out["encoder_glitches"] = self.encoder_glitches
@@ -305,19 +307,21 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
     to_f0 = geo.inverse(scene.f0_pose)
     tasks = []
     for step in steps:
-        if isinstance(step, GoalStep):
-            pose = scene.scene.goal(step.goal).as_array()
-            faces = None  # the goal's surroundings, for approach fixes on the way to it
+        if isinstance(step, GoalStep | ViaStep):
+            via = isinstance(step, ViaStep)
+            name = step.via if via else step.goal
+            pose = (scene.scene.waypoint(name) if via else scene.scene.goal(name)).as_array()
+            faces = None  # the surroundings, for approach fixes on the way
             if nav.door_model == "scene":
                 centre = geo.compose(scene.f0_pose, pose)[:2]
                 faces = scene.faces_near(centre, nav.door_model_radius_m, scene.f0_pose)
             tasks.append(
                 Task(
-                    "goal",
-                    step.goal,
+                    "via" if via else "goal",
+                    name,
                     pose=pose,
                     tol_m=step.tolerance_m,
-                    tol_deg=step.tolerance_deg,
+                    tol_deg=math.inf if via else step.tolerance_deg,  # a waypoint: any heading
                     timeout_s=step.timeout_s or nav.goal_timeout_s,
                     faces=faces,
                 )
@@ -369,6 +373,21 @@ def mission_tasks(scene: CompiledScene, steps: list, cfg: RunConfig) -> list[Tas
     return tasks
 
 
+def _free_pose(scene: CompiledScene, robot: RobotSpec, margin_m: float):
+    """Whether the robot, its footprint shrunk by ``margin_m`` on every side, can stand at a
+    pose in F0: clear of the scene's blocking bodies (``CompiledScene.footprint_contacts``)."""
+    x, y = robot.footprint_m
+    inner = robot.model_copy(
+        update={"footprint_m": (max(x - 2 * margin_m, 0.01), max(y - 2 * margin_m, 0.01))}
+    )
+
+    def free(pose_f0: np.ndarray) -> bool:
+        pose = geo.compose(scene.f0_pose, np.asarray(pose_f0, dtype=float))
+        return not scene.footprint_contacts(pose, inner)
+
+    return free
+
+
 def run(
     cfg: RunConfig,
     logger=None,
@@ -409,6 +428,11 @@ def run(
             if cfg.navigation.door_model == "scene"
             else None
         ),
+        free_pose=(
+            _free_pose(scene, cfg.robot, cfg.navigation.fix_free_margin_m)
+            if cfg.navigation.door_model == "scene" and cfg.navigation.fix_free_margin_m is not None
+            else None
+        ),
     )
     boot_nav = cfg.navigation.model_copy(update={"avoider": "none"})
     bootstrap = (
@@ -436,7 +460,7 @@ def run(
     cmds = np.zeros((n_max + 1, 2))
     ranges = np.zeros((n_max + 1, cfg.robot.n_sonars))
     nis: list[float] = []
-    door_fixes = {"fused": 0, "relocalised": 0, "refused": 0}
+    door_fixes = {"fused": 0, "relocalised": 0, "refused": 0, "not_free": 0}
     f0_found_t, f0_est_world = math.nan, None
     logger.start(scene, cfg.robot, cfg.sim.sonar.range_max_m)
     frame = sim.reset()
@@ -542,6 +566,7 @@ def run(
                 done, complete = True, False
         for ev in command.events:
             logger.event(f"t={ev.t:.2f} s: {ev.text}", ev.level)
+            door_fixes["not_free"] += ev.kind == "fix_impossible"
         goal = navigator.current_goal() if est.f0_known else None
         if goal is not None and goal[0] != shown_goal:
             shown_goal = goal[0]

@@ -24,6 +24,14 @@ goals_f0:   # suggested goals, checked for clearance (advrob_scene.toml); ghost_
   - {name: west_office_via_left_door, x: 10.75, y: -1.6, yaw_deg: -90.0}   # world [-10.0, 1.8, 90.0]
   - {name: before_right_door, x: 4.28, y: 1.2, yaw_deg: -90.0}   # world [-3.53, -1.0, 90.0]
   - {name: east_office_via_right_door, x: 3.75, y: -1.8, yaw_deg: -90.0}   # world [-3.0, 2.0, 90.0]
+waypoints_f0:   # ours, not the practical's: the tour passes through them (docs/localisation.md)
+  # The main room's centre is 3.9 m from every wall, beyond the sonars' 1 m. Leaving the
+  # partition where its seen stretch ended, the robot crossed 9 m of open floor with no
+  # heading information. Through these it follows the partition to the open door leaf, passes
+  # the cupboard's front (parallel to the partition: a heading update) and crosses 2.7 m down
+  # to room_centre.
+  - {name: partition_east_of_right_door, x: 3.7, y: 1.1, yaw_deg: 0.0}   # off the partition before the open door leaf
+  - {name: cupboard_front, x: 6.1, y: 1.2, yaw_deg: 90.0}   # 0.59 m in front of cupboard_main, above room_centre
 missions:
   - name: tour
     description: >-
@@ -38,6 +46,8 @@ missions:
       - {turn_deg: -90}              # face south, the east wall on the left
       - {wall_follow: left, distance_m: 0.45, length_m: 2.5}
     steps:
+      - {via: partition_east_of_right_door}
+      - {via: cupboard_front, tolerance_m: 0.2}
       - room_centre
       - beside_conference_table
       - ghost_default

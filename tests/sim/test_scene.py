@@ -126,6 +126,10 @@ BAD_SCENES = {
         lambda d: d.update(goals_f0=[{"name": "g", "x": 10.0, "y": 5.0, "yaw_deg": 0}]),
         "goals_f0[0] 'g': the robot footprint",
     ),
+    "waypoint inside a wall": (
+        lambda d: d.update(waypoints_f0=[{"name": "via", "x": 10.0, "y": 5.0, "yaw_deg": 0}]),
+        "waypoints_f0[0] 'via': the robot footprint",
+    ),
     "goal outside the scene": (
         lambda d: d.update(goals_f0=[{"name": "far", "x": 50.0, "y": 5.0, "yaw_deg": 0}]),
         "goals_f0[0] 'far': pose (50.000, 5.000, 0.0 deg) lies outside the scene bounds",
@@ -153,6 +157,10 @@ BAD_SCENES = {
     "mission with an unknown goal": (
         lambda d: d.update(missions=[{"name": "m", "steps": ["nowhere"]}]),
         "missions[0].steps[0]: 'nowhere' is not one of the goals_f0 names",
+    ),
+    "mission through an unknown waypoint": (
+        lambda d: d.update(missions=[{"name": "m", "steps": [{"via": "nowhere"}]}]),
+        "missions[0].steps[0]: 'nowhere' is not one of the waypoints_f0 names",
     ),
     "mission with an unknown door": (
         lambda d: d.update(missions=[{"name": "m", "steps": [{"door": "gate"}]}]),
