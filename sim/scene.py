@@ -351,18 +351,17 @@ class Scene(StrictModel):
         return out
 
     def goal(self, name: str) -> Goal:
-        for g in self.goals_f0:
-            if g.name == name:
-                return g
-        names = ", ".join(g.name for g in self.goals_f0) or "none"
-        raise KeyError(f"scene '{self.name}' has no goal '{name}' (goals: {names})")
+        return self._named(self.goals_f0, name, "goal")
 
     def waypoint(self, name: str) -> Goal:
-        for w in self.waypoints_f0:
-            if w.name == name:
-                return w
-        names = ", ".join(w.name for w in self.waypoints_f0) or "none"
-        raise KeyError(f"scene '{self.name}' has no waypoint '{name}' (waypoints: {names})")
+        return self._named(self.waypoints_f0, name, "waypoint")
+
+    def _named(self, poses: list[Goal], name: str, what: str) -> Goal:
+        for p in poses:
+            if p.name == name:
+                return p
+        names = ", ".join(p.name for p in poses) or "none"
+        raise KeyError(f"scene '{self.name}' has no {what} '{name}' ({what}s: {names})")
 
 
 # --------------------------------------------------------------------------------------------
