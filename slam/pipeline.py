@@ -78,7 +78,7 @@ class RunResult:
     grid_poses: str = ""  # which poses built it
     map_quality: dict = field(default_factory=dict)  # poses -> MapQuality.as_dict()
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # (N, S) sonar [m]
-    door_fixes: dict = field(default_factory=dict)  # fused / relocalised
+    door_fixes: dict = field(default_factory=dict)  # fused / relocalised / refused / not_free
     divergences: int = 0  # times the NIS test found the localiser lost (map growth paused)
     echo_updates: int = 0  # single echoes fused (localisation.echo_updates)
     map_walls_added: int = 0  # walls the line map gained during the run
