@@ -571,6 +571,22 @@ class Navigator:
             return
         task, out = self.tasks[self.index], self.outcomes[self.index]
         out.status, out.t_start = "active", t
+        behind = self._behind_failed_door(task, pose) if task.kind in _DRIVEN_TO else None
+        if behind is not None:
+            # Driving there would push along the wall the doorway is in (an EKF-driven robot
+            # that could not cross lost spent 85 s and 4 escapes against the partition).
+            out.status, out.t_end = "skipped", t
+            events.append(
+                Event(
+                    t,
+                    "goal_skipped",
+                    f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}' "
+                    f"skipped: it lies beyond doorway '{behind}', which was not crossed",
+                    "WARN",
+                )
+            )
+            self._start(t, pose, ranges, events)
+            return
         here = self._next_goal_on_this_side(task, pose) if task.kind == "door" else None
         if here is not None:
             # A step given up before (a goal beyond the door, or the door itself) can leave
@@ -629,6 +645,21 @@ class Navigator:
                 f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}'",
             )
         )
+
+    def _behind_failed_door(self, task: Task, pose: np.ndarray) -> str | None:
+        """The name of the door step given up (or timed out) just before ``task``, with no
+        other door step between them, when ``task``'s pose lies beyond its doorway from the
+        robot; None otherwise. The door's next step (its way back) then finds the robot on the
+        side of the goal after it and is skipped too (``_next_goal_on_this_side``)."""
+        for k in range(self.index - 1, -1, -1):
+            before = self.tasks[k]
+            if before.kind != "door":
+                continue
+            if self.outcomes[k].status not in ("failed", "timeout"):
+                return None
+            center, normal = door_frame(before.door.opening, pose[:2])
+            return before.name if float(normal @ (task.pose[:2] - center)) > 0 else None
+        return None
 
     def _next_goal_on_this_side(self, door: Task, pose: np.ndarray) -> str | None:
         """The name of the goal the door step ``door`` leads to (the next goal or waypoint

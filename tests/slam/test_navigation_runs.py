@@ -85,6 +85,30 @@ def test_a_door_step_is_skipped_when_the_robot_is_on_the_next_goals_side():
     assert np.max(scene.f0_to_world(result.truth_f0)[:, 1]) < 3.9  # never in the doorway
 
 
+def test_the_goals_beyond_a_door_given_up_are_skipped():
+    """A doorway that cannot be crossed (here one drawn on the solid north wall) is given up,
+    and the goal beyond it with it, instead of pushing towards it along the wall; the way
+    back through the doorway finds the robot on the next goal's side and is skipped too."""
+    cfg = _cfg("dwa")
+    scene = pipeline.prepare(cfg).scene
+    from navigation.navigator import Doorway
+
+    wall = np.array([[1.5, 4.075, 0.0], [2.27, 4.075, 0.0]])  # world: no opening there
+    fake = Doorway("painted_door", scene.world_to_f0(wall)[:, :2], 0.15)
+    outside = scene.world_to_f0(np.array([1.885, 5.2, math.pi / 2]))
+    tasks = [
+        Task("door", "painted_door", door=fake, timeout_s=90.0),
+        Task("goal", "outside", pose=outside, timeout_s=60.0),
+        Task("door", "painted_door", door=fake, timeout_s=90.0),
+        _goal("before_door", cfg),
+    ]
+    result = _run(cfg, tasks, [1.885, 2.5, math.pi / 2], duration=150.0)
+    assert [o.status for o in result.outcomes] == ["failed", "skipped", "skipped", "reached"]
+    assert result.collisions == 0
+    skipped = result.outcomes[1]
+    assert skipped.t_end == skipped.t_start == result.outcomes[0].t_end
+
+
 def test_stuck_is_detected_and_escaped():
     cfg = _cfg("braitenberg", stuck_s=4.0, max_escapes=1)
     # The goal lies outside, behind the north wall: Braitenberg and the goal pull balance out.
