@@ -170,7 +170,8 @@ class NavigationConfig(StrictModel):
         description="while the localiser says it is lost, a door step aligned in front of its "
         "doorway stands this long before it crosses, the lost fixes going on meanwhile (a "
         "kidnapped robot 0.8 m off had crossed into the post four times in a row; the "
-        "twenty-first session's default; 0: crosses at once)",
+        "twenty-first session's default; 0: crosses at once); a crossing blocked while lost "
+        "backs off, waits again, and is given up if the robot is still lost then",
     )
     place_fix_m: float = Field(
         2.0,
@@ -507,6 +508,7 @@ class Navigator:
         self._place_wait = 0
         self._pose_cov: np.ndarray | None = None
         self._lost = False
+        self._door_blocked_lost = -1  # the door step whose crossing was blocked while lost
         self._lost_tries = 0  # lost fixes tried since the localiser got lost
         self._door_wait_since: tuple[int, float] | None = None  # (step, t) of a lost wait
         self._lost_centre = 0  # the next lost fix's search centre (``_lost_centres``)
@@ -821,6 +823,11 @@ class Navigator:
                         "WARN",
                     )
                     return None
+                if self._lost:
+                    # Its next attempt would repeat its error (kidnapping with re-localisation,
+                    # seed 7: four times into the same post): it waits again, aligned, and
+                    # gives up if still lost then (``_door_wait``).
+                    self._door_blocked_lost, self._door_wait_since = self.index, None
                 events.append(
                     Event(
                         t,
@@ -849,6 +856,10 @@ class Navigator:
             if task.kind == "door":
                 if self._lost and self._door_wait(t, events):
                     return self._command(0.0, 0.0, ref.rho, "door_wait")
+                if self._lost and self._door_blocked_lost == self.index:
+                    text = f"doorway '{task.name}' given up: still lost after a crossing blocked"
+                    self._finish(t, "failed", text + " while lost", events, "WARN")
+                    return None
                 self._behaviour.phase = "cross"
                 events.append(Event(t, "door_staged", f"aligned in front of '{task.name}'"))
                 return self._step(pose, ranges, t, events)

@@ -128,3 +128,45 @@ def test_a_lost_robot_waits_in_front_of_a_doorway_before_it_crosses(robot, lost)
     waited = modes.count("door_wait")
     assert waited == (40 if lost else 0)  # 2 s of 0.05 s periods
     assert modes[-1] == "door"  # crossing
+
+
+@pytest.mark.parametrize("lost", [False, True])
+def test_a_crossing_blocked_while_lost_waits_again_then_gives_up(robot, lost):
+    """A doorway drawn on a solid wall: every crossing sees the wall ahead and backs off. Not
+    lost, the door step tries ``door_retries`` more times and gives up; lost, the next attempt
+    would repeat the estimate's error, so it waits again once aligned and gives up if still
+    lost then, having pushed at the wall once."""
+    from navigation.navigator import Doorway
+    from sim.simulator import integrate_arc
+
+    wall_y = 3.0 - 0.075  # the near face of a 0.15 m wall whose centre line is y = 3
+    tasks = [Task("door", "d", door=Doorway("d", np.array([[5.0, 3.0], [5.8, 3.0]]), 0.15))]
+    cfg = NavigationConfig(door_lost_wait_s=1.0, avoider="none")
+    nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
+    cov = np.eye(3) * 1e-4
+    pose = np.array([5.4, 3.0 - cfg.door_staging_m, np.pi / 2])
+    modes, texts = [], []
+    for k in range(1200):  # 60 s
+        ranges = np.full(robot.n_sonars, np.inf)
+        for i in (3, 4):  # the front sonars see the wall ahead
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            sy = pose[1] + s * robot.sonar_xy[i, 0] + c * robot.sonar_xy[i, 1]
+            d = (wall_y - sy) / np.sin(pose[2] + robot.sonar_yaw[i])
+            ranges[i] = d if 0 < d < 1.0 else np.inf
+        cmd = nav.update(pose.copy(), ranges, 0.05 * k, pose.copy(), cov, lost)
+        modes.append(cmd.mode)
+        texts += [e.text for e in cmd.events]
+        if nav.done:
+            break
+        v, w = cmd.v, cmd.omega
+        pose = integrate_arc(pose, v * 0.05, w * 0.05, robot.axle_offset_m)
+    assert nav.outcomes[0].status == "failed"
+    end = next(x for x in texts if "given up" in x)
+    blocked = [x for x in texts if "backing off" in x]
+    waits = [x for x in texts if "waiting" in x]
+    if lost:
+        assert len(blocked) == 1 and len(waits) == 2, texts
+        assert end.endswith("still lost after a crossing blocked while lost"), end
+    else:
+        assert len(blocked) == cfg.door_retries and not waits, texts
+        assert end.endswith("(4 attempts)"), end
