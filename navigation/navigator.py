@@ -651,8 +651,9 @@ class Navigator:
     def _behind_failed_door(self, task: Task, pose: np.ndarray) -> str | None:
         """The name of the door step given up (or timed out) just before ``task``, with no
         other door step between them, when ``task``'s pose lies beyond its doorway from the
-        robot; None otherwise. The door's next step (its way back) then finds the robot on the
-        side of the goal after it and is skipped too (``_next_goal_on_this_side``)."""
+        robot (not within the wall's depth of the opening); None otherwise. The door's next
+        step (its way back) then finds the robot on the side of the goal after it and is
+        skipped too (``_next_goal_on_this_side``)."""
         for k in range(self.index - 1, -1, -1):
             before = self.tasks[k]
             if before.kind != "door":
@@ -660,6 +661,8 @@ class Navigator:
             if self.outcomes[k].status not in ("failed", "timeout"):
                 return None
             center, normal = door_frame(before.door.opening, pose[:2])
+            if float(normal @ (center - pose[:2])) < 0.5 * before.door.depth:
+                return None  # in the doorway already
             return before.name if float(normal @ (task.pose[:2] - center)) > 0 else None
         return None
 
