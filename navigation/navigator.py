@@ -573,37 +573,12 @@ class Navigator:
             return
         task, out = self.tasks[self.index], self.outcomes[self.index]
         out.status, out.t_start = "active", t
-        behind = self._behind_failed_door(task, pose) if task.kind in _DRIVEN_TO else None
-        if behind is not None:
-            # Driving there would push along the wall the doorway is in (an EKF-driven robot
-            # that could not cross lost spent 85 s and 4 escapes against the partition).
+        skip = self._skip(task, pose)
+        if skip is not None:
+            kind, why = skip
             out.status, out.t_end = "skipped", t
-            events.append(
-                Event(
-                    t,
-                    "goal_skipped",
-                    f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}' "
-                    f"skipped: it lies beyond doorway '{behind}', which was not crossed",
-                    "WARN",
-                )
-            )
-            self._start(t, pose, ranges, events)
-            return
-        here = self._next_goal_on_this_side(task, pose) if task.kind == "door" else None
-        if here is not None:
-            # A step given up before (a goal beyond the door, or the door itself) can leave
-            # the robot on the far side already: crossing would take it away from the goal,
-            # and every later door step would flip it to the wrong side again.
-            out.status, out.t_end = "skipped", t
-            events.append(
-                Event(
-                    t,
-                    "door_skipped",
-                    f"step {self.index + 1}/{len(self.tasks)}: door '{task.name}' skipped: "
-                    f"the robot is on the side of the next goal '{here}' already",
-                    "WARN",
-                )
-            )
+            where = f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}'"
+            events.append(Event(t, kind, f"{where} skipped: {why}", "WARN"))
             self._start(t, pose, ranges, events)
             return
         self._reset_progress(t)
@@ -647,6 +622,25 @@ class Navigator:
                 f"step {self.index + 1}/{len(self.tasks)}: {task.kind} '{task.name}'",
             )
         )
+
+    def _skip(self, task: Task, pose: np.ndarray) -> tuple[str, str] | None:
+        """(event kind, why) when ``task`` is to be skipped as it starts, else None.
+
+        A step given up before (a goal beyond the door, or the door itself) can leave the
+        robot on the far side already: crossing would take it away from the goal, and every
+        later door step would flip it to the wrong side again. A goal beyond a door step
+        given up cannot be reached: driving there would push along the wall the doorway is in
+        (an EKF-driven robot that could not cross lost spent 85 s and 4 escapes against the
+        partition)."""
+        if task.kind == "door":
+            here = self._next_goal_on_this_side(task, pose)
+            if here is not None:
+                return "door_skipped", f"the robot is on the side of the next goal '{here}' already"
+        elif task.kind in _DRIVEN_TO:
+            door = self._behind_failed_door(task, pose)
+            if door is not None:
+                return "goal_skipped", f"it lies beyond doorway '{door}', which was not crossed"
+        return None
 
     def _behind_failed_door(self, task: Task, pose: np.ndarray) -> str | None:
         """The name of the door step given up (or timed out) just before ``task``, with no
