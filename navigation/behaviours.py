@@ -227,6 +227,7 @@ class DoorPass:
         travel = (confirm_steps - 1) * speed * dt
         self.blocked_m = max(blocked_m, min(blocked_m + travel, 0.5 * self.width - 0.05))
         self.retries = 0
+        self.realigning = False  # the last block was the approach fix's lateral error
         self._progress: tuple[float, int] | None = None  # best along-distance, its period
         self._periods = 0
         self._retreat_left = 0
@@ -280,10 +281,12 @@ class DoorPass:
             self.phase = "done"
             return Output(0.0, 0.0, True, [("door_passed", "doorway crossed")])
         blocked = self._blocked(along, ranges)
+        self.realigning = False
         if blocked is None and self._check_lateral:
             self._check_lateral = False
             if abs(lateral) > self.realign_m:
                 blocked = f"{100 * abs(lateral):.0f} cm off the centre line"
+                self.realigning = True  # by the fix, not by an echo or a stall
         if blocked:
             self.phase, self.retries = "retreat", self.retries + 1
             self._progress = None

@@ -171,7 +171,8 @@ class NavigationConfig(StrictModel):
         "doorway stands this long before it crosses, the lost fixes going on meanwhile (a "
         "kidnapped robot 0.8 m off had crossed into the post four times in a row; the "
         "twenty-first session's default; 0: crosses at once); a crossing blocked while lost "
-        "backs off, waits again, and is given up if the robot is still lost then",
+        "(by an echo ahead or a stall, not by the approach fix's lateral error) backs off, "
+        "waits again, and is given up if the robot is still lost then",
     )
     place_fix_m: float = Field(
         2.0,
@@ -820,10 +821,10 @@ class Navigator:
                         "WARN",
                     )
                     return None
-                if self._lost:
-                    # Its next attempt would repeat its error (kidnapping with re-localisation,
-                    # seed 7: four times into the same post): it waits again, aligned, and
-                    # gives up if still lost then (``_door_wait``).
+                if self._lost and not door.realigning:
+                    # Blocked by an echo or a stall, its next attempt would repeat its error
+                    # (kidnapping with re-localisation, seed 7: four times into the same
+                    # post): it waits again, aligned, and gives up if still lost then.
                     self._door_blocked_lost, self._door_wait_since = self.index, None
                 events.append(
                     Event(
