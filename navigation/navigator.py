@@ -855,8 +855,8 @@ class Navigator:
                 if self._lost and self._door_wait(t, events):
                     return self._command(0.0, 0.0, ref.rho, "door_wait")
                 if self._lost and self._door_blocked_lost == self.index:
-                    text = f"doorway '{task.name}' given up: still lost after a crossing blocked"
-                    self._finish(t, "failed", text + " while lost", events, "WARN")
+                    text = f"doorway '{task.name}' given up: still lost after a crossing "
+                    self._finish(t, "failed", text + "blocked while lost", events, "WARN")
                     return None
                 self._behaviour.phase = "cross"
                 events.append(Event(t, "door_staged", f"aligned in front of '{task.name}'"))
