@@ -154,6 +154,7 @@ def test_a_crossing_off_the_centre_line_backs_off_before_the_posts(advrob, robot
         closest = min(closest, -geo.compose(geo.inverse(frame), true)[0] - depth / 2)
     assert fixes == 1 and events == ["door_blocked"] and door.retries == 1
     assert door.phase == "approach"
+    assert door.realigning  # by the fix's lateral error: a lost robot may simply retry
     assert closest > 0.3  # the base point stayed 0.3 m short of the wall face
     assert geo.compose(geo.inverse(frame), true)[0] < -1.05  # back at the staging distance
 
@@ -196,6 +197,7 @@ def test_a_crossing_blocked_at_the_staging_pose_backs_off_and_locates_itself(
         true = moved
         periods += 1
     assert events == ["door_blocked"] and door.retries == 1 and door.phase == "approach"
+    assert not door.realigning  # by an echo: a lost robot waits again before it retries
     assert periods > 20  # not on the spot: 0.3 m at 0.15 m/s
     assert geo.compose(geo.inverse(frame), true)[0] < -1.4  # behind the staging pose
     assert len(fixes) == int(located)
