@@ -145,7 +145,7 @@ def test_a_crossing_blocked_while_lost_waits_again_then_gives_up(robot, lost):
     nav = Navigator(tasks, robot, PostureConfig(), cfg, (0, 10, 0, 10), 0.05)
     cov = np.eye(3) * 1e-4
     pose = np.array([5.4, 3.0 - cfg.door_staging_m, np.pi / 2])
-    modes, texts = [], []
+    texts = []
     for k in range(1200):  # 60 s
         ranges = np.full(robot.n_sonars, np.inf)
         for i in (3, 4):  # the front sonars see the wall ahead
@@ -154,7 +154,6 @@ def test_a_crossing_blocked_while_lost_waits_again_then_gives_up(robot, lost):
             d = (wall_y - sy) / np.sin(pose[2] + robot.sonar_yaw[i])
             ranges[i] = d if 0 < d < 1.0 else np.inf
         cmd = nav.update(pose.copy(), ranges, 0.05 * k, pose.copy(), cov, lost)
-        modes.append(cmd.mode)
         texts += [e.text for e in cmd.events]
         if nav.done:
             break
@@ -169,4 +168,4 @@ def test_a_crossing_blocked_while_lost_waits_again_then_gives_up(robot, lost):
         assert end.endswith("still lost after a crossing blocked while lost"), end
     else:
         assert len(blocked) == cfg.door_retries and not waits, texts
-        assert end.endswith("(4 attempts)"), end
+        assert end.endswith(f"({cfg.door_retries + 1} attempts)"), end
