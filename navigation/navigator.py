@@ -62,6 +62,15 @@ def _ring_points(rings: int, spacing: float) -> np.ndarray:
     return np.array(pts)
 
 
+def _beyond(door: Doorway, pose: np.ndarray, target: np.ndarray) -> bool | None:
+    """Whether ``target`` (x, y, ...) lies beyond ``door``'s doorway from the robot at
+    ``pose``; None when the robot stands within the wall's depth of the opening."""
+    center, normal = door_frame(door.opening, pose[:2])
+    if float(normal @ (center - pose[:2])) < 0.5 * door.depth:
+        return None
+    return float(normal @ (target[:2] - center)) > 0
+
+
 def _lost_centres(rings: int, spacing: float) -> np.ndarray:
     """The lost searches' centres in turn, as offsets from the estimate: the estimate itself
     every other time, the ring points (``_ring_points``) in between. Going round the rings
@@ -655,10 +664,7 @@ class Navigator:
                 continue
             if self.outcomes[k].status not in ("failed", "timeout"):
                 return None
-            center, normal = door_frame(before.door.opening, pose[:2])
-            if float(normal @ (center - pose[:2])) < 0.5 * before.door.depth:
-                return None  # in the doorway already
-            return before.name if float(normal @ (task.pose[:2] - center)) > 0 else None
+            return before.name if _beyond(before.door, pose, task.pose) else None
         return None
 
     def _next_goal_on_this_side(self, door: Task, pose: np.ndarray) -> str | None:
@@ -670,10 +676,7 @@ class Navigator:
             if task.kind == "door":
                 return None
             if task.kind in _DRIVEN_TO:
-                center, normal = door_frame(door.door.opening, pose[:2])
-                if float(normal @ (center - pose[:2])) < 0.5 * door.door.depth:
-                    return None
-                return task.name if float(normal @ (task.pose[:2] - center)) <= 0 else None
+                return task.name if _beyond(door.door, pose, task.pose) is False else None
         return None
 
     def _finish(
