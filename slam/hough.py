@@ -11,7 +11,8 @@ cone) spread their votes and never pile up.
 A peak's supporting returns are those whose cone contains the peak normal and whose tangent
 line lies within ``support_m`` of the peak; their tangent points s + r n(phi) lie on the wall,
 without the bias of putting every echo on the beam axis, and are refined by the weighted polar
-fit of ``slam.lines`` (range noise across the wall, odometry drift).
+fit of ``slam.lines`` (range noise across the wall, odometry drift). ``drift_refit`` fits a
+wall again with the drift its returns share (a random walk back from now), not as independent.
 """
 
 from __future__ import annotations
@@ -250,3 +251,73 @@ def hough_lines(bp: BufferPoints, hough: HoughConfig, seg: SegmentConfig) -> lis
     ]
     # Merging refits on raw points: each return's tangent point on its own wall.
     return merge_collinear(tangents, None, out, seg) if len(out) > 1 else out
+
+
+def drift_refit(line: Line, bp: BufferPoints, idx: np.ndarray, sigma_range_m: float) -> Line:
+    """The wall ``line`` refitted to its returns ``idx`` with the odometry drift they share.
+
+    An error in the relative pose between a return's capture and now moves its sensor
+    position in the current base frame; the buffer's returns of one wall share most of that
+    error (a return taken longer ago has all the drift of a newer one, and more), so a fit that
+    treats them as independent weights the oldest returns, the longest lever, most and hands
+    their drift to the wall. Seen from its returns, the wall drifts: its angle as a random walk
+    whose variance grows with the heading drift since capture, its distance with the position
+    drift across it. A Kalman pass over the returns, oldest first, with the tangent model
+    r - n(alpha) . s = +/-range (``sigma_range_m`` per return), estimates the wall as it is
+    now, and its covariance includes the drift the returns share: the generalised least
+    squares of the correlated returns, linearised about ``line`` and relinearised once."""
+    if len(idx) == 0:
+        return line
+    d = bp.drift_pos[idx]
+    alpha, r, caa, car, crr = _walk_kernel(
+        line.alpha,
+        line.r,
+        bp.sensor_xy[idx],
+        bp.ranges[idx],
+        bp.drift_th[idx],
+        d[:, 0, 0],
+        d[:, 0, 1],
+        d[:, 1, 1],
+        sigma_range_m * sigma_range_m,
+    )
+    if r < 0.0:
+        alpha, r, car = alpha + math.pi, -r, -car
+    alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+    cov = np.array([[caa, car], [car, crr]])
+    return Line(alpha, r, cov, line.n_points, line.t0, line.t1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _walk_kernel(alpha, r, sensor_xy, ranges, var_th, dxx, dxy, dyy, var_range):
+    """``drift_refit``'s arithmetic: two passes of the filter on the error state (d alpha,
+    d r), each linearised about the line of the pass before; returns alpha, r, C_aa, C_ar,
+    C_rr. The prior is wide (0.5 rad, 0.5 m): the returns alone place the wall."""
+    order = np.argsort(-var_th, kind="mergesort")  # oldest first
+    p00 = p01 = p11 = 0.0
+    for _ in range(2):
+        c, s = math.cos(alpha), math.sin(alpha)
+        x0 = x1 = 0.0
+        p00, p01, p11 = 0.25, 0.0, 0.25
+        first = order[0]
+        u_prev = var_th[first]
+        v_prev = c * c * dxx[first] + 2.0 * c * s * dxy[first] + s * s * dyy[first]
+        for k in order:
+            u = var_th[k]
+            v = c * c * dxx[k] + 2.0 * c * s * dxy[k] + s * s * dyy[k]
+            p00 += max(u_prev - u, 0.0)  # the drift between this return and the one before
+            p11 += max(v_prev - v, 0.0)
+            u_prev, v_prev = u, v
+            h = r - (c * sensor_xy[k, 0] + s * sensor_xy[k, 1])
+            z = ranges[k] if h >= 0.0 else -ranges[k]
+            ha = s * sensor_xy[k, 0] - c * sensor_xy[k, 1]  # dh / d alpha; dh / dr = 1
+            innovation = z - h - (ha * x0 + x1)
+            ph0, ph1 = p00 * ha + p01, p01 * ha + p11
+            gain = 1.0 / (ha * ph0 + ph1 + var_range)
+            k0, k1 = ph0 * gain, ph1 * gain
+            x0 += k0 * innovation
+            x1 += k1 * innovation
+            p00, p01, p11 = p00 - k0 * ph0, p01 - k0 * ph1, p11 - k1 * ph1
+        p00 += max(u_prev, 0.0)  # from the newest return to now
+        p11 += max(v_prev, 0.0)
+        alpha, r = alpha + x0, r + x1
+    return alpha, r, p00, p01, p11

@@ -6,7 +6,8 @@ close); the scan buffer is registered by odometry and limited exactly as the loc
 tracking limits from the moment the replayed run found F0). Every ``every_steps`` the buffer
 is segmented by
 
-- ``hough``: the sonar Hough vote with tangent points (``slam.hough``),
+- ``hough``: the sonar Hough vote with tangent points (``slam.hough``; each wall refitted with
+  the drift its returns share when the configuration's ``localisation.line_drift`` is 'walk'),
 - ``ransac``: RANSAC on the echoes placed on their beam axes,
 - ``split_merge``: split-and-merge on the same points ordered by bearing from the robot,
 
@@ -40,7 +41,7 @@ from sim.scene import SceneError
 from sim.simulator import Simulator
 from slam import pipeline
 from slam.config import ConfigError, RunConfig, load_config
-from slam.hough import hough_lines
+from slam.hough import drift_refit, hough_lines
 from slam.lines import Line
 from slam.odometry import Odometry
 from slam.scan import ScanBuffer, ScanConfig
@@ -196,8 +197,13 @@ def evaluate(
                 continue
             bearing = np.arctan2(bp.pts[:, 1], bp.pts[:, 0])
             order = np.argsort(bearing)
+            walls = hough_lines(bp, loc.hough, seg)
+            if loc.line_drift == "walk":  # as the localiser refits them
+                walls = [drift_refit(s.line, bp, s.indices, loc.hough.sigma_range_m) for s in walls]
+            else:
+                walls = [s.line for s in walls]
             found = {
-                "hough": [s.line for s in hough_lines(bp, loc.hough, seg)],
+                "hough": walls,
                 "ransac": [s.line for s in ransac(bp.pts, bp.cov, seg, rng_methods)],
                 "split_merge": [s.line for s in split_and_merge(bp.pts[order], None, seg)],
             }

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -43,11 +44,11 @@ from sim.strict import StrictModel
 from slam.ekf import EchoModel, LineEKF, MapLine
 from slam.frame0 import Corner, corner_of, find_corner
 from slam.grid import OccupancyGrid
-from slam.hough import HoughConfig, hough_lines
+from slam.hough import HoughConfig, drift_refit, hough_lines
 from slam.lines import Line, line_in_frame
 from slam.odometry import Odometry, OdometryConfig
 from slam.scan import BufferPoints, ScanBuffer, ScanConfig
-from slam.segment import SegmentConfig
+from slam.segment import Segment, SegmentConfig
 from slam.wallpair import PairAverage, pairs_seeing, parallel_pairs
 
 POSE_SOURCES = ("ekf", "truth", "odometry")  # what the navigator may drive with
@@ -85,6 +86,13 @@ class LocalizerConfig(StrictModel):
     gate: float = Field(9.21, gt=0, description="chi-square gate, 2 dof (9.21 = 99 %)")
     line_sigma_alpha_floor_deg: float = Field(0.5, ge=0)
     line_sigma_r_floor_m: float = Field(0.01, ge=0)
+    line_drift: Literal["mean", "walk"] = Field(
+        "mean",
+        description="how a wall's covariance carries the odometry drift its returns share: "
+        "'mean' adds their mean drift to the weighted fit's; 'walk' refits the wall by a "
+        "Kalman pass over its returns, oldest first, the wall drifting between them as the "
+        "relative pose does (slam.hough.drift_refit): the wall as it is now",
+    )
     f0_min_wall_m: float = Field(1.5, gt=0, description="each F0 wall at least this long")
     f0_min_points: int = Field(20, ge=2)
     f0_angle_tol_deg: float = Field(5.0, gt=0)
@@ -529,10 +537,7 @@ class Localizer:
         self._new_since_extract = 0
         new = bp.age < self._readings_since_extract
         self._readings_since_extract = 0
-        lines = [
-            self._inflate(s.line, reuse**self.cfg.reuse_exponent, _common_drift(bp, s.indices))
-            for s in segs
-        ]
+        lines = [self._wall(s, bp, reuse**self.cfg.reuse_exponent) for s in segs]
         out.lines_base = lines
         if self.ekf is None:
             recency = [float(np.mean(bp.order[s.indices])) for s in segs]
@@ -825,6 +830,15 @@ class Localizer:
             and abs(geo.wrap_angle(float(z[2] - moved[2]))) <= math.radians(tol_deg)
         )
 
+    def _wall(self, seg: Segment, bp: BufferPoints, reuse: float) -> Line:
+        """The wall with its covariance for the filter, as ``line_drift`` says."""
+        if self.cfg.line_drift == "walk":
+            walk = drift_refit(seg.line, bp, seg.indices, self.cfg.hough.sigma_range_m)
+            # The refit's covariance has the drift its returns share and their noise once;
+            # the noise part (the fit's covariance) takes the reuse.
+            return self._floored(walk, walk.cov + (reuse - 1.0) * seg.line.cov)
+        return self._inflate(seg.line, reuse, _common_drift(bp, seg.indices))
+
     def _inflate(self, line: Line, reuse: float, drift: tuple[np.ndarray, float]) -> Line:
         """The fit's covariance times ``reuse``, plus the odometry drift its points share (an
         error of the relative pose moves them all together, which the fit, treating them as
@@ -833,10 +847,13 @@ class Localizer:
         d_pos, var_th = drift
         n = np.array([math.cos(line.alpha), math.sin(line.alpha)])
         c = c + np.diag([var_th, max(float(n @ d_pos @ n), 0.0)])
+        return self._floored(line, c)
+
+    def _floored(self, line: Line, cov: np.ndarray) -> Line:
+        """``line`` with the covariance ``cov`` plus the floors."""
         fa = math.radians(self.cfg.line_sigma_alpha_floor_deg) ** 2
         fr = self.cfg.line_sigma_r_floor_m**2
-        c = c + np.diag([fa, fr])
-        return Line(line.alpha, line.r, c, line.n_points, line.t0, line.t1)
+        return Line(line.alpha, line.r, cov + np.diag([fa, fr]), line.n_points, line.t0, line.t1)
 
     def _look_for_f0(self, lines: list[Line], recency: list[float], out: LocalizerOutput) -> None:
         cfg = self.cfg

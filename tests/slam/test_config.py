@@ -58,6 +58,12 @@ def test_the_shipped_configs_load(path):
         assert cfg.model_copy(update={"localisation": load_config(None).localisation}) == (
             load_config(None)
         )
+    elif path.stem == "drift_walk":  # an option of the lines' covariance, nothing else
+        assert cfg.localisation.line_drift == "walk"
+        assert load_config(None).localisation.line_drift == "mean"
+        default = load_config(None).localisation
+        assert cfg.model_copy(update={"localisation": default}) == load_config(None)
+        assert cfg.localisation.model_copy(update={"line_drift": "mean"}) == default
     elif path.stem == "short_buffer":  # an option of the scan buffer, nothing else
         scan = cfg.localisation.scan
         assert (scan.track_length_m, scan.track_turn_rad) == (1.5, math.pi / 2)

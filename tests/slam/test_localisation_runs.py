@@ -10,22 +10,25 @@ from slam import pipeline
 from slam.config import RunConfig
 
 
-def test_ekf_drives_the_small_room_mission():
+@pytest.mark.parametrize("line_drift", ["mean", "walk"])
+def test_ekf_drives_the_small_room_mission(line_drift):
     ratios = []
     for seed in range(4):
-        cfg = RunConfig(scene="small_room", seed=seed, localisation={"pose_source": "ekf"})
+        loc_cfg = {"pose_source": "ekf", "line_drift": line_drift}
+        cfg = RunConfig(scene="small_room", seed=seed, localisation=loc_cfg)
         result = pipeline.run(cfg)
         m = result.metrics()
         loc = m["localisation"]
         assert m["goals_reached"] == m["goals_total"] and m["collisions"] == 0
-        # 3-4 lines and 68-80 single echoes fused on this short mission (without the echoes
+        # 2-4 lines and 58-66 single echoes fused on this short mission, either way of
+        # carrying the lines' drift (without the echoes, measured in an earlier session:
         # 4-7 lines, an ATE of 2.6-4.2 cm and 0.34-0.71 of dead reckoning).
         assert loc["line_updates"] >= 2 and loc["echo_updates"] >= 40
-        assert loc["ekf_ate_rmse_m"] < 0.03  # measured 1.2-1.8 cm
+        assert loc["ekf_ate_rmse_m"] < 0.03  # measured 1.3-1.8 cm
         ratios.append(loc["ekf_ate_rmse_m"] / loc["odometry_ate_rmse_m"])
         ok = np.all(np.isfinite(result.ekf_cov), axis=(1, 2))
         assert np.all(np.linalg.eigvalsh(result.ekf_cov[ok]) > 0)  # stays positive definite
-    assert np.median(ratios) < 0.35  # measured 0.14-0.27
+    assert np.median(ratios) < 0.35  # measured 0.15-0.30
 
 
 @pytest.mark.parametrize("seed", [0, 18])
