@@ -18,7 +18,10 @@ drift between a return and now.
 
 A line is a true positive if some true segment lies within ``tol_deg`` and ``tol_m`` of it and
 overlaps its extent; otherwise it is a false positive. For true positives with at least 20
-supporting points the angle and distance errors are collected. The same is reported for the
+supporting points the angle and distance errors are collected, and the angle variance each
+line claims: the tables give its median and the mean of (error / claimed sigma)^2, 1 when the
+claims are right (split-and-merge's points carry no covariance: its claim is a nominal 1 cm
+per point). The same is reported for the
 lines the localiser's EKF would take (at least ``update_min_points`` returns and
 ``update_min_length_m`` long), and each false positive is put down to the overlapping true
 segment nearest to it (in units of the tolerances): its angle off (the distance within
@@ -56,27 +59,31 @@ FP_CAUSES = ("angle", "distance", "no surface")
 @dataclass
 class MethodStats:
     """One segmenter's lines: how many, the false positives and their causes (``FP_CAUSES``),
-    and the true positives' angle [rad] and distance [m] errors."""
+    and the true positives' angle [rad] and distance [m] errors and the angle variance each
+    line claimed [rad^2]."""
 
     lines: int = 0
     false_positives: int = 0
     alpha_err: list[float] = field(default_factory=list)
     r_err: list[float] = field(default_factory=list)
+    alpha_var: list[float] = field(default_factory=list)
     causes: Counter = field(default_factory=Counter)
 
-    def add(self, truth: tuple[str, float, float], min_points: int, n_points: int) -> None:
+    def add(self, truth: tuple[str, float, float], min_points: int, line: Line) -> None:
         """Count one line judged by ``_judge``; its errors are kept with ``min_points``."""
         kind, da, dr = truth
         self.lines += 1
         if kind != "true":
             self.false_positives += 1
             self.causes[kind] += 1
-        elif n_points >= min_points:
+        elif line.n_points >= min_points:
             self.alpha_err.append(da)
             self.r_err.append(dr)
+            self.alpha_var.append(float(line.cov[0, 0]))
 
     def row(self, name: str) -> dict:
         a, r = np.degrees(np.array(self.alpha_err)), np.array(self.r_err)
+        var = np.array(self.alpha_var)
         return {
             "method": name,
             "lines": self.lines,
@@ -86,6 +93,13 @@ class MethodStats:
             "sigma_alpha_deg": float(np.std(a)) if len(a) else math.nan,
             "r_bias_m": float(np.mean(r)) if len(r) else math.nan,
             "sigma_r_m": float(np.std(r)) if len(r) else math.nan,
+            # What the lines claimed: their median sigma_alpha, and the mean of (error /
+            # sigma)^2 (1 if the claims are right; errors beyond the tolerance are not true
+            # positives, so it reads low when the spread reaches the tolerance).
+            "claimed_sigma_alpha_deg": (
+                math.degrees(math.sqrt(np.median(var))) if len(var) else math.nan
+            ),
+            "alpha_nees": float(np.mean(np.radians(a) ** 2 / var)) if len(var) else math.nan,
             **{f"fp_{c.replace(' ', '_')}": self.causes[c] for c in FP_CAUSES},
         }
 
@@ -211,12 +225,12 @@ def evaluate(
             for name, lines in found.items():
                 for ln in lines:
                     truth = _judge(ln, truths, math.radians(tol_deg), tol_m)
-                    stats[name].add(truth, 20, ln.n_points)
+                    stats[name].add(truth, 20, ln)
                     if (
                         ln.n_points >= loc.update_min_points
                         and ln.length >= loc.update_min_length_m
                     ):
-                        usable[name].add(truth, 0, ln.n_points)
+                        usable[name].add(truth, 0, ln)
     return stats, usable
 
 
@@ -236,6 +250,7 @@ def markdown(
         header = ["segmenter", "lines", "false positives"]
         header += ["of them: angle off / distance off / no surface", counted]
         header += ["alpha bias", "sigma_alpha", "r bias", "sigma_r"]
+        header += ["claimed sigma_alpha (median)", "(alpha error / claimed sigma)^2"]
         rows = []
         for name, st in table.items():
             r = st.row(name)
@@ -251,6 +266,8 @@ def markdown(
                     f"{r['sigma_alpha_deg']:.2f} deg",
                     f"{100 * r['r_bias_m']:+.2f} cm",
                     f"{100 * r['sigma_r_m']:.2f} cm",
+                    f"{r['claimed_sigma_alpha_deg']:.2f} deg",
+                    f"{r['alpha_nees']:.2f}",
                 ]
             )
         out.append(f"{title}:\n\n" + markdown_table(header, rows))

@@ -83,3 +83,16 @@ def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--buffer-turn-rad must be a positive number" in err[0]
+
+
+def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_registered):
+    """The Hough fit takes a wall's returns as independent, so its claimed sigma_alpha leaves
+    out the odometry drift they share (measured: 246 times too small in variance); refitted
+    as a random walk (``line_drift: walk``) the claim fits the errors (0.78) and they shrink."""
+    fit = odometry_registered[0]["hough"].row("hough")
+    cfg = RunConfig.model_validate({"localisation": {"line_drift": "walk"}})
+    walk = evaluate(**KW, cfg=cfg)[0]["hough"].row("hough")
+    assert walk["n_walls_20pts"] >= 20
+    assert fit["alpha_nees"] > 20
+    assert 0.3 < walk["alpha_nees"] < 2.0
+    assert walk["sigma_alpha_deg"] < fit["sigma_alpha_deg"]
