@@ -211,11 +211,11 @@ def evaluate(
                 continue
             bearing = np.arctan2(bp.pts[:, 1], bp.pts[:, 0])
             order = np.argsort(bearing)
-            walls = hough_lines(bp, loc.hough, seg)
+            votes = hough_lines(bp, loc.hough, seg)
             if loc.line_drift == "walk":  # as the localiser refits them
-                walls = [drift_refit(s.line, bp, s.indices, loc.hough.sigma_range_m) for s in walls]
+                walls = [drift_refit(s.line, bp, s.indices, loc.hough.sigma_range_m) for s in votes]
             else:
-                walls = [s.line for s in walls]
+                walls = [s.line for s in votes]
             found = {
                 "hough": walls,
                 "ransac": [s.line for s in ransac(bp.pts, bp.cov, seg, rng_methods)],
