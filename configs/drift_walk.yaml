@@ -11,6 +11,6 @@
 # default: the tours are not better, the slip bursts of configs/faults/ touched 7 times against
 # once (all seven fault rows, seeds 0-39: 10 contacts against 6, 2,295 goals truly reached
 # against 2,308), and the pose graph's re-association broke 3 of the 100 sweep runs' graphs
-# (0.19-0.34 m, the default's worst 0.075 m).
+# (0.19-0.34 m, the default's worst 0.075 m) and 1 of the 40 tours' (0.29 m).
 localisation:
   line_drift: walk
