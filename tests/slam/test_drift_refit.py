@@ -53,9 +53,10 @@ def _refits(drift: bool, trials: int = 400):
     for _ in range(trials):
         bp, var = _returns(rng, drift)
         idx = np.arange(len(bp.ranges))
+        independent = dataclasses.replace(bp, drift_th=np.zeros_like(var))
         for out, line in (
             (walk, drift_refit(guess, bp, idx, SIGMA)),
-            (plain, drift_refit(guess, dataclasses.replace(bp, drift_th=0 * var), idx, SIGMA)),
+            (plain, drift_refit(guess, independent, idx, SIGMA)),
         ):
             out.append(
                 (
