@@ -293,7 +293,6 @@ def _walk_kernel(alpha, r, sensor_xy, ranges, var_th, dxx, dxy, dyy, var_range):
     d r), each linearised about the line of the pass before; returns alpha, r, C_aa, C_ar,
     C_rr. The prior is wide (0.5 rad, 0.5 m): the returns alone place the wall."""
     order = np.argsort(-var_th, kind="mergesort")  # oldest first
-    p00 = p01 = p11 = 0.0
     for _ in range(2):
         c, s = math.cos(alpha), math.sin(alpha)
         x0 = x1 = 0.0
