@@ -49,8 +49,12 @@ whole graph starts from those estimates. Then every long line of
 the run is paired again with the map walls from the smoothed poses (``reassociate``: gates on
 r that shrink round by round, 0.6, 0.3 and 0.15 m, and 5 deg on alpha; one wall or none) and
 the graph is optimised again after each round: the EKF's gate, drawn around a drifted
-estimate, rejects walls the smoother can place. Last, the marginal covariances of the
-keyframes.
+estimate, rejects walls the smoother can place. A pair the EKF did not make, off by more
+than the last gate, also needs the smoothed pose to explain half of its distance residual at
+the EKF's pose (``reassociate_explained``): where the two poses agree, a line 0.6 m off a
+wall is a surface in front of it (a sweep run's graph, 0.34 m off, paired 25 s of lines of
+an unmapped face 0.6 m nearer than the F0 x-axis wall with it). Last, the marginal
+covariances of the keyframes.
 """
 
 from __future__ import annotations
@@ -115,6 +119,15 @@ class GraphConfig(StrictModel):
     )
     reassociate_margin_m: float = Field(
         1.0, ge=0, description="... the line overlaps the wall's seen stretch up to this margin"
+    )
+    reassociate_explained: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="... and a line the EKF did not pair with that wall, off it by more than the "
+        "last gate, only if the smoothed pose explains this share of its distance residual at "
+        "the EKF's pose (0: the gates alone). A surface in front of a wall is not the wall just "
+        "because the gate is wide",
     )
     log_every_keyframes: int = Field(25, ge=1, description="send the graph to the .rrd every N")
 
@@ -243,7 +256,8 @@ class PoseGraph:
         self.odometry = odometry
         self.graph = gtsam.NonlinearFactorGraph()  # every factor, for the batch at the end
         self.base = gtsam.NonlinearFactorGraph()  # all but the re-associated line factors
-        self.lines: list[tuple[int, Line, float | None]] = []  # (keyframe, line, heading axis)
+        # (keyframe, line, heading axis, the wall the EKF paired it with)
+        self.lines: list[tuple[int, Line, float | None, int | None]] = []
         self.initial = gtsam.Values()
         self.isam = self._new_isam()
         self._window0 = 0  # first keyframe of the current iSAM2 window
@@ -367,8 +381,11 @@ class PoseGraph:
             noise = self._noise(J @ cov @ J.T, True)
             self._add(gtsam.PriorFactorPose2(X(i), gtsam.Pose2(*z), noise))
         axis_of = {id(obs): axis for obs, axis in headings}
+        wall_of = {id(obs): j for obs, j in fused}
         self.lines.extend(
-            (i, obs, axis_of.get(id(obs))) for obs in candidates if id(obs) not in made
+            (i, obs, axis_of.get(id(obs)), wall_of.get(id(obs)))
+            for obs in candidates
+            if id(obs) not in made
         )
         self._flush()
         return True
@@ -540,8 +557,10 @@ class PoseGraph:
             walls.append((j, m))
         gate_a = math.radians(self.cfg.reassociate_gate_deg)
         margin = self.cfg.reassociate_margin_m
+        last_gate = min(self.cfg.reassociate_gates_m, default=gate_m)
+        keep = 1.0 - self.cfg.reassociate_explained
         n_wall = n_head = 0
-        for i, obs, axis in self.lines:
+        for i, obs, axis, ekf_wall in self.lines:
             pose = _pose(values, X(i))
             ends = None
             fits = []
@@ -551,8 +570,15 @@ class PoseGraph:
                 z_hat, _ = predict_line(pose, m)
                 if abs(wrap_angle(float(z_hat[0] - obs.alpha))) > gate_a:
                     continue
-                if abs(z_hat[1] - obs.r) > gate_m:
+                off = abs(z_hat[1] - obs.r)
+                if off > gate_m:
                     continue
+                if j != ekf_wall and off > last_gate:
+                    # Pairs the EKF did not make need the smoothing to have moved the pose
+                    # towards them, not only a wide gate.
+                    off_ekf = abs(predict_line(_pose(self.initial, X(i)), m)[0][1] - obs.r)
+                    if off > keep * off_ekf:
+                        continue
                 if m.t0 is not None:
                     if ends is None:
                         c, s_ = math.cos(pose[2]), math.sin(pose[2])

@@ -304,3 +304,44 @@ def test_a_pose_fix_is_a_prior_with_its_covariance_in_the_world_frame(robot):
     res = graph.finish()
     np.testing.assert_allclose(res.optimised[-1], z, atol=2e-3)
     np.testing.assert_allclose(res.cov[-1], cov, rtol=0.05, atol=1e-6)
+
+
+def _blocked_run(robot, explained: float, drifted: bool):
+    """4 m along the F0 x-axis wall 1 m away, with soft odometry. With ``drifted`` the EKF's
+    estimate is 0.45 m off across the wall on steps 8-13, so it paired none of the wall's
+    lines there, which the smoothed poses place. Without, a cupboard stands in front of the wall
+    on steps 6-15: only its face is seen, 0.55 m nearer, inside the first re-association gate,
+    and the EKF pairs nothing there, rightly."""
+    rng = np.random.default_rng(0)
+    odo = OdometryConfig(k_r_m=1e-3, k_l_m=1e-3)
+    graph = PoseGraph(GraphConfig(reassociate_explained=explained), robot, odo)
+    pose = np.array([1.0, 1.0, 0.0])
+    truth = [pose]
+    graph.start(0, pose, np.diag([1e-4, 1e-4, 1e-4]))
+    for k in range(1, 21):
+        pose, _, _ = propagate(pose, 0.2, 0.2, robot.track_m, robot.axle_offset_m, odo)
+        noisy = (0.2 + rng.normal(0, 0.005), 0.2 + rng.normal(0, 0.005))
+        obs = _obs(pose, WALLS[0])
+        guess, seen = pose, obs
+        if drifted and 8 <= k <= 13:
+            guess = pose + np.array([0.0, 0.45, 0.0])
+        elif not drifted and 6 <= k <= 15:
+            seen = Line(obs.alpha, obs.r - 0.55, obs.cov, 40, -0.5, 0.5)
+        fused = [(obs, 0)] if guess is pose and seen is obs else []
+        graph.step(k, *noisy, guess, fused, [], [], WALLS, candidates=[seen])
+        truth.append(pose)
+    res = graph.finish(WALLS)
+    err = res.optimised[:, 1] - np.array(truth)[res.key_steps, 1]
+    return res.stats["line_factors"], float(np.sqrt(np.mean(err**2)))
+
+
+def test_the_reassociation_pairs_what_the_smoothing_explains_not_a_face_in_front(robot):
+    # Measured: without the rule the face's lines pull the poses 0.26 m towards it, and the
+    # later, narrower gates then drop half the wall's own lines; with it 0.1 mm and 10.
+    n_old, e_old = _blocked_run(robot, 0.0, drifted=False)
+    n_new, e_new = _blocked_run(robot, 0.5, drifted=False)
+    assert e_old > 0.1 and n_old < 10
+    assert e_new < 0.005 and n_new == 10
+    # The lines the EKF's drifted estimate rejected are the wall's: the smoothing pairs them.
+    n_drift, e_drift = _blocked_run(robot, 0.5, drifted=True)
+    assert n_drift == 20 and e_drift < 0.005
