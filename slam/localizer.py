@@ -87,7 +87,7 @@ class LocalizerConfig(StrictModel):
     line_sigma_alpha_floor_deg: float = Field(0.5, ge=0)
     line_sigma_r_floor_m: float = Field(0.01, ge=0)
     line_drift: Literal["mean", "walk"] = Field(
-        "mean",
+        "walk",
         description="how a wall's covariance carries the odometry drift its returns share: "
         "'mean' adds their mean drift to the weighted fit's; 'walk' refits the wall by a "
         "Kalman pass over its returns, oldest first, the wall drifting between them as the "

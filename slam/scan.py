@@ -40,17 +40,18 @@ class ScanConfig(StrictModel):
         description="turning covered by the buffer while F0 is sought (its corner's two walls "
         "are seen a quarter turn apart or more)",
     )
-    # An option since the twenty-second session (docs/localisation.md, its first bullet): 1.5 m
-    # and a quarter turn take the Hough walls' sigma_alpha on the odometry-registered buffer
-    # from 1.26 to 1.01 deg (0.88 deg on the lines the EKF takes) with the same tours' ATE,
-    # but the kidnapped and slipping runs touch more often (configs/short_buffer.yaml).
+    # The default since the twenty-seventh session, with the walls refitted by the drift their
+    # returns share (docs/localisation.md, "The default since the twenty-seventh session");
+    # before: None, the search's 3 m and turn all along (configs/long_buffer.yaml).
     track_length_m: float | None = Field(
-        None,
+        1.5,
         gt=0,
         description="travel covered once the pose is tracked in F0: the odometry's heading "
         "walk bends the walls of a longer stretch (None: length_m)",
     )
-    track_turn_rad: float | None = Field(None, gt=0, description="... and turning (None: turn_rad)")
+    track_turn_rad: float | None = Field(
+        math.pi / 2, gt=0, description="... and turning (None: turn_rad)"
+    )
     sigma_range_m: float = Field(0.01, gt=0, description="range noise assumed per point")
     cone_full_angle_deg: float = Field(30.0, gt=0, lt=180)
     max_points: int = Field(4000, ge=16)

@@ -58,18 +58,13 @@ def test_the_shipped_configs_load(path):
         assert cfg.model_copy(update={"localisation": load_config(None).localisation}) == (
             load_config(None)
         )
-    elif path.stem == "drift_walk":  # an option of the lines' covariance, nothing else
-        assert cfg.localisation.line_drift == "walk"
-        assert load_config(None).localisation.line_drift == "mean"
-        default = load_config(None).localisation
+    elif path.stem == "long_buffer":  # the default before: the buffer and the walls' drift
+        loc, default = cfg.localisation, load_config(None).localisation
+        assert loc.line_drift == "mean" and default.line_drift == "walk"
+        assert (loc.scan.track_length_m, loc.scan.track_turn_rad) == (None, None)
+        assert (default.scan.track_length_m, default.scan.track_turn_rad) == (1.5, math.pi / 2)
         assert cfg.model_copy(update={"localisation": default}) == load_config(None)
-        assert cfg.localisation.model_copy(update={"line_drift": "mean"}) == default
-    elif path.stem == "short_buffer":  # an option of the scan buffer, nothing else
-        scan = cfg.localisation.scan
-        assert (scan.track_length_m, scan.track_turn_rad) == (1.5, math.pi / 2)
-        default = load_config(None).localisation
-        assert cfg.model_copy(update={"localisation": default}) == load_config(None)
-        assert cfg.localisation.model_copy(update={"scan": default.scan}) == default
+        assert loc.model_copy(update={"line_drift": "walk", "scan": default.scan}) == default
     else:  # the faulty-sonar settings, alone or with a fault
         assert cfg.sonar_filter == "confirmed" and cfg.navigation.confirm_steps == 10
 

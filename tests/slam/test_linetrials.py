@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from slam.config import RunConfig
@@ -18,6 +16,12 @@ def odometry_registered():
     return evaluate(**KW)
 
 
+@pytest.fixture(scope="module")
+def plain_fit():
+    """The same replay with each wall the weighted Hough fit (``line_drift: mean``)."""
+    return evaluate(**KW, cfg=RunConfig.model_validate({"localisation": {"line_drift": "mean"}}))
+
+
 def test_hough_beats_axis_point_segmenters(odometry_registered):
     stats, _ = odometry_registered
     rows = {name: st.row(name) for name, st in stats.items()}
@@ -29,10 +33,10 @@ def test_hough_beats_axis_point_segmenters(odometry_registered):
     assert abs(hough["r_bias_m"]) < abs(rs["r_bias_m"])  # axis points sit in front of walls
 
 
-def test_true_registration_leaves_the_segmenters_own_error(odometry_registered):
+def test_true_registration_leaves_the_segmenters_own_error(plain_fit):
     """Registered by the true poses, the Hough walls lose the odometry's drift: their angle
-    error drops below the odometry-registered one."""
-    odo = odometry_registered[0]["hough"].row("hough")
+    error drops below the odometry-registered one (with no drift the refit is the fit)."""
+    odo = plain_fit[0]["hough"].row("hough")
     true = evaluate(**KW, registration="true")[0]["hough"].row("hough")
     assert true["n_walls_20pts"] >= 20
     assert true["sigma_alpha_deg"] < 0.8 * odo["sigma_alpha_deg"]
@@ -59,16 +63,14 @@ def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_caus
 def test_another_buffer_is_judged_on_the_same_path_with_the_configured_thresholds(
     odometry_registered,
 ):
-    """``scan`` is the buffer segmented: 1.5 m and a quarter turn after F0 is found instead
-    of the localiser's 3 m and a full turn (the replayed path is the same) give the Hough
-    vote fewer lines. ``cfg``'s thresholds pick the lines the EKF would take, and the second
-    table says which."""
+    """``scan`` is the buffer segmented: the search's 3 m and full turn kept after F0 is
+    found, instead of the localiser's 1.5 m and a quarter turn (the replayed path is the
+    same), give the Hough vote more lines. ``cfg``'s thresholds pick the lines the EKF would
+    take, and the second table says which."""
     cfg = RunConfig.model_validate({"localisation": {"update_min_points": 25}})
-    scan = cfg.localisation.scan.model_copy(
-        update={"track_length_m": 1.5, "track_turn_rad": math.pi / 2}
-    )
+    scan = cfg.localisation.scan.model_copy(update={"track_length_m": None, "track_turn_rad": None})
     tables = evaluate(**KW, cfg=cfg, scan=scan)
-    assert 0 < tables[0]["hough"].lines < odometry_registered[0]["hough"].lines
+    assert tables[0]["hough"].lines > odometry_registered[0]["hough"].lines > 0
     assert "lines the EKF would take (>= 25 points" in markdown(tables, cfg)
 
 
@@ -85,13 +87,13 @@ def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys):
     assert len(err) == 1 and "--buffer-turn-rad must be a positive number" in err[0]
 
 
-def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_registered):
+def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_registered, plain_fit):
     """The Hough fit takes a wall's returns as independent, so its claimed sigma_alpha leaves
-    out the odometry drift they share (measured: 246 times too small in variance); refitted
-    as a random walk (``line_drift: walk``) the claim fits the errors (0.78) and they shrink."""
-    fit = odometry_registered[0]["hough"].row("hough")
-    cfg = RunConfig.model_validate({"localisation": {"line_drift": "walk"}})
-    walk = evaluate(**KW, cfg=cfg)[0]["hough"].row("hough")
+    out the odometry drift they share (measured: 218 times too small in variance); refitted
+    as a random walk (``line_drift: walk``, the default) the claim fits the errors (0.68) and
+    they shrink."""
+    walk = odometry_registered[0]["hough"].row("hough")
+    fit = plain_fit[0]["hough"].row("hough")
     assert walk["n_walls_20pts"] >= 20
     assert fit["alpha_nees"] > 20
     assert 0.3 < walk["alpha_nees"] < 2.0

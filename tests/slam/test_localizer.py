@@ -19,6 +19,7 @@ from slam.localizer import (
     snap_wall,
     wall_in_f0,
 )
+from slam.scan import ScanConfig
 
 
 @given(
@@ -189,7 +190,10 @@ def test_walls_beyond_the_sonars_reach_are_not_fused(small_room, robot):
         # update_min_new_points would refuse the line of old returns too: off (the default)
         # to see the gate alone.
         cfg = LocalizerConfig(
-            update_reach_margin_m=margin, line_map="scene", update_min_new_points=0
+            update_reach_margin_m=margin,
+            line_map="scene",
+            update_min_new_points=0,
+            scan=ScanConfig(track_length_m=None, track_turn_rad=None),  # 3 m, as the search's
         )
         loc = Localizer(robot, cfg, geo.compose(w2f, start), scene_line_map(small_room, 1.0), 1.0)
         fused[margin] = []

@@ -119,8 +119,10 @@ def test_tracking_limits_drop_the_older_points_at_once_and_from_then_on(robot):
     assert len(buf) == 16
     ages = buf.points(np.array([0.0, 0.0, 11.9]), cov).age
     assert sorted(ages.tolist()) == list(range(16))
-    # Tracking without its own limits (the default) keeps the limits of the search.
-    same = ScanBuffer(ScanConfig(), robot.sonar_xy, robot.sonar_yaw)
+    # Tracking without its own limits keeps the limits of the search.
+    same = ScanBuffer(
+        ScanConfig(track_length_m=None, track_turn_rad=None), robot.sonar_xy, robot.sonar_yaw
+    )
     for k in range(80):
         same.add(np.array([0.0, 0.0, 0.1 * k]), cov, ranges)
     same.track()

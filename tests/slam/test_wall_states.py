@@ -133,8 +133,10 @@ def test_the_tour_estimates_the_wall_it_adds():
     keep = KeepMap()
     # The route of the seventeenth session's navigator (untrimmed echo memory, no rotation
     # shim, no forgetting): with the later defaults seed 3 takes another way and adds no wall.
+    # And its buffer and walls (configs/long_buffer.yaml, the default until the twenty-seventh).
     old_route = {"memory_arc_trim": False, "memory_forget_jump_m": 0.0, "dwa": {"align_deg": 0.0}}
-    cfg = RunConfig(seed=3, localisation={"wall_states": True}, navigation=old_route)
+    old_walls = {"line_drift": "mean", "scan": {"track_length_m": None, "track_turn_rad": None}}
+    cfg = RunConfig(seed=3, localisation={"wall_states": True, **old_walls}, navigation=old_route)
     result = pipeline.run(cfg, logger=keep)
     loc = result.metrics()["localisation"]
     assert loc["walls_in_state"] == loc["map_walls_added"] >= 1
