@@ -562,6 +562,7 @@ class PoseGraph:
         n_wall = n_head = 0
         for i, obs, axis, ekf_wall in self.lines:
             pose = _pose(values, X(i))
+            ekf_pose = None  # the EKF's pose at the keyframe, if a pair needs it
             ends = None
             fits = []
             for j, m in walls:
@@ -576,8 +577,9 @@ class PoseGraph:
                 if j != ekf_wall and off > last_gate:
                     # Pairs the EKF did not make need the smoothing to have moved the pose
                     # towards them, not only a wide gate.
-                    off_ekf = abs(predict_line(_pose(self.initial, X(i)), m)[0][1] - obs.r)
-                    if off > keep * off_ekf:
+                    if ekf_pose is None:
+                        ekf_pose = _pose(self.initial, X(i))
+                    if off > keep * abs(predict_line(ekf_pose, m)[0][1] - obs.r):
                         continue
                 if m.t0 is not None:
                     if ends is None:
