@@ -182,11 +182,14 @@ assert abs(mc[0] / prop[0] - 1) < 0.15 and abs(mc[1] / prop[1] - 1) < 0.15
 # ## Segmenters on sonar returns
 #
 # The default mission's wheel commands replayed through the simulator; every 2 s the scan
-# buffer (about 3 m of returns registered by odometry) is segmented and each line compared with
-# the true surfaces in the true base frame (`python -m slam.linetrials` does the same with more
-# replays). Sonar returns are sparse and each one is only "somewhere on a 30° arc", so
-# split-and-merge, made for dense ordered scans, finds many false lines; the Hough vote over
-# wall normals (each return votes for the tangents of its arc) finds the walls.
+# buffer (returns registered by odometry, as the localiser's: 3 m and a full turn while F0 is
+# searched, then 1.5 m and a quarter turn) is segmented and each line compared with the true
+# surfaces in the true base frame (`python -m slam.linetrials` does the same with more
+# replays). The second table keeps the walls in view, the third the lines the EKF takes: a
+# wall whose returns are all old is the buffer's memory of it, bent by the odometry since.
+# Sonar returns are sparse and each one is only "somewhere on a 30° arc", so split-and-merge,
+# made for dense ordered scans, finds many false lines; the Hough vote over wall normals (each
+# return votes for the tangents of its arc) finds the walls.
 
 # %%
 from slam.linetrials import evaluate, markdown  # noqa: E402

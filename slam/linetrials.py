@@ -18,16 +18,20 @@ drift between a return and now.
 
 A line is a true positive if some true segment lies within ``tol_deg`` and ``tol_m`` of it and
 overlaps its extent; otherwise it is a false positive. For true positives with at least 20
-supporting points the angle and distance errors are collected, and the angle variance each
-line claims: the tables give its median and the mean of (error / claimed sigma)^2, 1 when the
-claims are right (split-and-merge's points carry no covariance: its claim is a nominal 1 cm
-per point). The same is reported for the
-lines the localiser's EKF would take (at least ``update_min_points`` returns and
-``update_min_length_m`` long), and each false positive is put down to the overlapping true
-segment nearest to it (in units of the tolerances): its angle off (the distance within
-``tol_m``: mostly short lines), its distance off (the angle within ``tol_deg``: a face in front
-of another, an echo smear), or no surface within both (on the default mission mostly short
-lines across a corner or an edge, whose returns all come from one point).
+supporting points the angle and distance errors are collected, and the angle variance each line
+claims: the tables give its median and the mean of (error / claimed sigma)^2, 1 when the claims
+are right (split-and-merge's points carry no covariance: its claim is a nominal 1 cm per
+point). The same is reported for the lines of walls in view (a return among the newest
+``extract_every_steps`` readings; the others are the buffer's memory of walls the robot has
+left, their error mostly the odometry's drift since), for the lines the localiser's EKF would
+take (at least ``update_min_points`` returns, ``update_min_length_m`` long, within the sonars'
+reach plus ``update_reach_margin_m`` and with ``update_min_new_points`` returns among the
+newest ``extract_every_steps`` readings: a wall whose returns are all older was fused before),
+and each false positive is put down to the overlapping true segment nearest to it (in units of
+the tolerances): its angle off (the distance within ``tol_m``: mostly short lines), its
+distance off (the angle within ``tol_deg``: a face in front of another, an echo smear), or no
+surface within both (on the default mission mostly short lines across a corner or an edge,
+whose returns all come from one point).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -104,6 +109,15 @@ class MethodStats:
         }
 
 
+class Tables(NamedTuple):
+    """``evaluate``'s statistics, each per segmenter: every line, the lines the EKF would
+    take, and the lines of walls in view (a return among the newest readings)."""
+
+    every: dict[str, MethodStats]
+    taken: dict[str, MethodStats]
+    in_view: dict[str, MethodStats]
+
+
 def _true_lines_base(
     scene, pose: np.ndarray, reach: float
 ) -> list[tuple[float, float, np.ndarray]]:
@@ -122,6 +136,12 @@ def _true_lines_base(
             n, r = -n, -r
         out.append((math.atan2(n[1], n[0]), r, np.array([p, q])))
     return out
+
+
+def _newest(bp, idx: np.ndarray, readings: int) -> int:
+    """How many of the returns ``idx`` were taken in the newest ``readings`` readings (the
+    localiser's returns since its last extraction, at its cadence)."""
+    return int((bp.age[idx] < readings).sum())
 
 
 def _seg_dist(p, q) -> float:
@@ -166,13 +186,15 @@ def evaluate(
     registration: str = "odometry",
     cfg: RunConfig | None = None,
     scan: ScanConfig | None = None,
-) -> tuple[dict[str, MethodStats], dict[str, MethodStats]]:
-    """The segmenters' statistics over all their lines, and over the lines the EKF would take
-    (``markdown`` prints both). ``cfg`` (default: the defaults) gives the mission replayed
-    (its run, seed and localiser), the Hough vote, the segments' minimum size and the
-    thresholds of the lines the EKF takes; ``scan`` the buffer segmented (default: ``cfg``'s,
-    the localiser's), so that another buffer is judged on the same path. As the localiser's,
-    the buffer keeps its tracking limits from the moment the replayed run found F0."""
+) -> Tables:
+    """The segmenters' statistics over all their lines, over the lines the EKF would take and over
+    the lines with a return among the newest ``extract_every_steps`` readings, those of
+    walls in view (``markdown`` prints them). ``cfg`` (default: the defaults) gives the
+    mission replayed (its run, seed and localiser), the Hough vote, the segments' minimum
+    size and the thresholds of the lines the EKF takes; ``scan`` the buffer segmented
+    (default: ``cfg``'s, the localiser's), so that another buffer is judged on the same
+    path. As the localiser's, the buffer keeps its tracking limits from the moment the
+    replayed run found F0."""
     if registration not in ("odometry", "true"):
         raise ValueError(f"registration must be 'odometry' or 'true', not {registration!r}")
     cfg = cfg or RunConfig()
@@ -185,8 +207,11 @@ def evaluate(
     seg = SegmentConfig(min_points=loc.segment.min_points, min_length_m=loc.segment.min_length_m)
     stats = {m: MethodStats() for m in METHODS}
     usable = {m: MethodStats() for m in METHODS}
+    in_view = {m: MethodStats() for m in METHODS}
     rng_methods = np.random.default_rng(seed0)
     no_drift = np.zeros((3, 3))
+    margin = loc.update_reach_margin_m
+    reach = math.inf if margin is None else cfg.sim.sonar.range_max_m + margin
     for run in range(n_runs):
         sim = Simulator(scene, robot, cfg.sim, np.random.default_rng(seed0 + run))
         frame = sim.reset()
@@ -216,36 +241,45 @@ def evaluate(
                 walls = [drift_refit(s.line, bp, s.indices, loc.hough.sigma_range_m) for s in votes]
             else:
                 walls = [s.line for s in votes]
+            rs = ransac(bp.pts, bp.cov, seg, rng_methods)
+            sm = split_and_merge(bp.pts[order], None, seg)
             found = {
-                "hough": walls,
-                "ransac": [s.line for s in ransac(bp.pts, bp.cov, seg, rng_methods)],
-                "split_merge": [s.line for s in split_and_merge(bp.pts[order], None, seg)],
+                "hough": list(zip(walls, [s.indices for s in votes], strict=True)),
+                "ransac": [(s.line, s.indices) for s in rs],
+                "split_merge": [(s.line, order[s.indices]) for s in sm],
             }
             truths = _true_lines_base(scene, frame.true_pose, 4.0)
             for name, lines in found.items():
-                for ln in lines:
+                for ln, idx in lines:
                     truth = _judge(ln, truths, math.radians(tol_deg), tol_m)
                     stats[name].add(truth, 20, ln)
-                    if (
+                    newest = _newest(bp, idx, loc.extract_every_steps)
+                    if newest:
+                        in_view[name].add(truth, 20, ln)
+                    if (  # the lines the localiser's EKF would take (Localizer._extract)
                         ln.n_points >= loc.update_min_points
                         and ln.length >= loc.update_min_length_m
+                        and ln.r <= reach
+                        and newest >= loc.update_min_new_points
                     ):
                         usable[name].add(truth, 0, ln)
-    return stats, usable
+    return Tables(stats, usable, in_view)
 
 
-def markdown(
-    stats: tuple[dict[str, MethodStats], dict[str, MethodStats]], cfg: RunConfig | None = None
-) -> str:
-    """Two tables: every line (errors over true positives with >= 20 points), and the lines
-    the EKF would take (errors over all their true positives); the false positives' causes.
-    ``cfg``: the configuration ``evaluate`` took them with (default: the defaults)."""
+def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
+    """Three tables: every line and the lines of walls in view (errors over true positives
+    with >= 20 points), and the lines the EKF would take (errors over all their true
+    positives); the false positives' causes. ``cfg``: the configuration ``evaluate`` took
+    them with (default: the defaults)."""
     loc = (cfg or RunConfig()).localisation
-    taken = f">= {loc.update_min_points} points, >= {loc.update_min_length_m:g} m"
+    taken = f">= {loc.update_min_points} points, >= {loc.update_min_length_m:g} m, in reach"
+    taken += f", >= {loc.update_min_new_points} of the newest {loc.extract_every_steps} readings"
+    in_view = f"lines with a return among the newest {loc.extract_every_steps} readings (in view)"
     out = []
     for title, counted, table in (
-        ("all lines", "walls with >= 20 points", stats[0]),
-        (f"lines the EKF would take ({taken})", "walls", stats[1]),
+        ("all lines", "walls with >= 20 points", stats.every),
+        (in_view, "walls with >= 20 points", stats.in_view),
+        (f"lines the EKF would take ({taken})", "walls", stats.taken),
     ):
         header = ["segmenter", "lines", "false positives"]
         header += ["of them: angle off / distance off / no surface", counted]

@@ -23,7 +23,7 @@ def plain_fit():
 
 
 def test_hough_beats_axis_point_segmenters(odometry_registered):
-    stats, _ = odometry_registered
+    stats = odometry_registered.every
     rows = {name: st.row(name) for name, st in stats.items()}
     hough, rs, sm = rows["hough"], rows["ransac"], rows["split_merge"]
     assert hough["n_walls_20pts"] >= 20
@@ -49,8 +49,8 @@ def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_caus
     """The EKF takes long, well-supported lines only: far fewer of the Hough vote's are
     false than of all its lines (most false ones are short). Every false positive is put
     down to one cause."""
-    stats, usable = odometry_registered
-    for table in (stats, usable):
+    stats, usable, in_view = odometry_registered
+    for table in (stats, usable, in_view):
         for st in table.values():
             assert sum(st.causes.values()) == st.false_positives
             assert st.lines >= st.false_positives + len(st.alpha_err)
@@ -58,6 +58,32 @@ def test_the_lines_the_ekf_takes_are_rarely_false_and_every_false_one_has_a_caus
     assert taken["lines"] >= 10 and taken["lines"] < every["lines"]
     assert taken["false_positive_rate"] < 0.5 * every["false_positive_rate"]
     assert taken["n_walls_20pts"] == taken["lines"] - usable["hough"].false_positives
+
+
+def test_the_lines_the_ekf_takes_have_returns_since_its_last_extraction():
+    """The EKF does not take a wall whose returns all came before its last extraction (it
+    fused them then: ``update_min_new_points``), and neither does the table. Driven by the
+    true pose, the replayed path does not depend on the localiser's thresholds, so both
+    configurations segment the same buffers."""
+
+    def tables(n_new):
+        loc = {"pose_source": "truth", "update_min_new_points": n_new}
+        return evaluate(**KW, cfg=RunConfig.model_validate({"localisation": loc}))
+
+    any_age, fresh = tables(0), tables(1)
+    assert any_age[0]["hough"].lines == fresh[0]["hough"].lines > 0
+    assert 0 < fresh[1]["hough"].lines < any_age[1]["hough"].lines
+
+
+def test_walls_in_view_lose_the_drift_since_the_robot_left_the_others(odometry_registered):
+    """A wall with no return among the newest readings is the buffer's memory of a wall the
+    robot has left: the odometry's drift since is in its error, so the walls in view are the
+    more accurate (measured on this replay: 0.64 deg against 0.82 for all walls). The lines
+    the EKF takes are among them."""
+    every, taken, in_view = (t["hough"].row("hough") for t in odometry_registered)
+    assert 0 < in_view["lines"] < every["lines"] and taken["lines"] <= in_view["lines"]
+    assert in_view["n_walls_20pts"] >= 20
+    assert in_view["sigma_alpha_deg"] < 0.9 * every["sigma_alpha_deg"]
 
 
 def test_another_buffer_is_judged_on_the_same_path_with_the_configured_thresholds(
