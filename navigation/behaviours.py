@@ -19,6 +19,7 @@ from sim.geometry import wrap_angle
 LEFT_FRONT, LEFT_REAR = 0, 15  # US1, US16 at +90 deg
 RIGHT_FRONT, RIGHT_REAR = 7, 8  # US8, US9 at -90 deg
 FRONT = (2, 3, 4, 5)  # US3..US6: +30, +10, -10, -30 deg
+CENTRE = (3, 4)  # US4, US5: +10, -10 deg
 REAR = (9, 10, 11, 12, 13, 14)  # US10..US15: -130 ... +130 deg
 LEFT_DIAG, RIGHT_DIAG = 1, 6  # US2 (+50 deg), US7 (-50 deg)
 
@@ -344,14 +345,18 @@ class DoorPass:
         """Why the crossing cannot go on (None if it can): before the doorway an echo closer
         than ``blocked_m`` (moved out by the confirmation's travel) ahead for
         ``confirm_steps`` periods in a row (centred, the front sonars see the posts no closer
-        than half the opening); anywhere, ``stall_periods`` without 2 cm of progress along the
-        centre line (also between the posts by the estimate: a robot that is not where its
-        estimate says pushes against the wall)."""
+        than half the opening); between the posts and beyond by the estimate, such an echo
+        straight ahead (the two central sonars, whose cones reach no post that close; a robot
+        that is not where its estimate says drives into the wall face: slip-burst seed 13,
+        2.6 m off, touched the partition); anywhere, ``stall_periods`` without 2 cm of
+        progress along the centre line."""
         self._periods += 1
-        if along <= -0.5 * self.depth:  # between the posts they are beside it, not ahead
-            near = float(np.min(ranges[list(FRONT)]))
-            if self._ahead(near < self.blocked_m):
-                return f"echo {near:.2f} m ahead before the doorway"
+        # Between the posts the outer front sonars have them beside, not ahead.
+        ahead = FRONT if along <= -0.5 * self.depth else CENTRE
+        near = float(np.min(ranges[list(ahead)]))
+        if self._ahead(near < self.blocked_m):
+            where = "before the doorway" if ahead is FRONT else "straight on in the doorway"
+            return f"echo {near:.2f} m ahead {where}"
         if self._progress is None or along > self._progress[0] + 0.02:
             self._progress = (along, self._periods)
         elif self._periods - self._progress[1] >= self._stall_periods:

@@ -243,6 +243,26 @@ def test_a_false_echo_does_not_block_a_crossing_that_confirms_its_triggers(robot
     assert [kind for kind, _ in out.events] == ["door_blocked"] and door.phase == "retreat"
 
 
+def test_between_the_posts_only_an_echo_straight_on_blocks_the_crossing(robot):
+    """Between the posts (by the estimate) the outer front sonars (+-30 deg) have them beside:
+    their close echoes do not block. An echo straight on does: a robot that is not where its
+    estimate says faces a wall, not the office (slip-burst seed 13, lost 2.6 m off, drove
+    into the partition through a doorway it believed it was in)."""
+    opening = np.array([[-0.385, 0.0], [0.385, 0.0]])
+    between = np.array([0.0, 0.0, math.pi / 2])  # on the opening's line, facing through
+    outer = np.full(robot.n_sonars, np.inf)
+    outer[[2, 5]] = 0.15
+    door = DoorPass(opening, 0.18, between, sonar_xy=robot.sonar_xy)
+    door.phase = "cross"
+    for k in range(5):
+        assert door.cross(between + np.array([0.0, 0.0125 * k, 0.0]), outer).events == []
+    centre = np.full(robot.n_sonars, np.inf)
+    centre[4] = 0.15
+    out = door.cross(between + np.array([0.0, 0.07, 0.0]), centre)
+    assert out.events == [("door_blocked", "echo 0.15 m ahead straight on in the doorway")]
+    assert door.phase == "retreat"
+
+
 @pytest.mark.parametrize("confirm_steps", [1, 4, 10])
 def test_a_confirmed_block_comes_as_far_from_the_post_as_an_unconfirmed_one(robot, confirm_steps):
     """A post closing in ahead at the door speed. With ``confirm_steps`` 10 and the trigger at
