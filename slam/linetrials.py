@@ -210,8 +210,6 @@ def evaluate(
     in_view = {m: MethodStats() for m in METHODS}
     rng_methods = np.random.default_rng(seed0)
     no_drift = np.zeros((3, 3))
-    margin = loc.update_reach_margin_m
-    reach = math.inf if margin is None else cfg.sim.sonar.range_max_m + margin
     for run in range(n_runs):
         sim = Simulator(scene, robot, cfg.sim, np.random.default_rng(seed0 + run))
         frame = sim.reset()
@@ -256,12 +254,7 @@ def evaluate(
                     newest = _newest(bp, idx, loc.extract_every_steps)
                     if newest:
                         in_view[name].add(truth, 20, ln)
-                    if (  # the lines the localiser's EKF would take (Localizer._extract)
-                        ln.n_points >= loc.update_min_points
-                        and ln.length >= loc.update_min_length_m
-                        and ln.r <= reach
-                        and newest >= loc.update_min_new_points
-                    ):
+                    if loc.takes(ln, newest, cfg.sim.sonar.range_max_m):
                         usable[name].add(truth, 0, ln)
     return Tables(stats, usable, in_view)
 

@@ -341,6 +341,18 @@ class LocalizerConfig(StrictModel):
         "next to occupied cells of the map (fractions of all of them)",
     )
 
+    def takes(self, line: Line, n_new: int, sonar_range_m: float) -> bool:
+        """Whether the EKF takes ``line``, ``n_new`` of whose returns came since the last
+        extraction, from sonars that reach ``sonar_range_m``: enough returns, long enough,
+        within reach, and not only returns fused before."""
+        margin = self.update_reach_margin_m
+        return (
+            line.n_points >= self.update_min_points
+            and line.length >= self.update_min_length_m
+            and (margin is None or line.r <= sonar_range_m + margin)
+            and n_new >= self.update_min_new_points
+        )
+
     @model_validator(mode="after")
     def _relocalise_needs_fresh(self) -> LocalizerConfig:
         if self.relocalise_heading and self.divergence_fresh_readings is None:
@@ -543,15 +555,10 @@ class Localizer:
             recency = [float(np.mean(bp.order[s.indices])) for s in segs]
             self._look_for_f0(lines, recency, out)
             return
-        margin = self.cfg.update_reach_margin_m
-        reach = math.inf if margin is None else self.sonar_range_m + margin
         keep = [
             i
             for i, ln in enumerate(lines)
-            if ln.n_points >= self.cfg.update_min_points
-            and ln.length >= self.cfg.update_min_length_m
-            and ln.r <= reach
-            and new[segs[i].indices].sum() >= self.cfg.update_min_new_points
+            if self.cfg.takes(ln, int(new[segs[i].indices].sum()), self.sonar_range_m)
         ]
         lines = [lines[i] for i in keep]
         if not self._moved_since_update():
