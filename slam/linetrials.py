@@ -14,7 +14,10 @@ is segmented by
 and each extracted line is compared, in the current base frame, with the true surfaces the
 sonars can see. With ``--registration true`` the buffer is registered by the true poses instead:
 what is left is the segmenter's own error (range noise, cones, the vote), without the odometry's
-drift between a return and now.
+drift between a return and now. With ``--routes K`` the routes of K seeds are pooled (the
+configuration's seed and the next ones, each route that seed's run, replayed ``--runs`` times):
+the default mission's spread over its seeds, with a route-by-route table and an interval from
+resampling the routes.
 
 A line is a true positive if some true segment lies within ``tol_deg`` and ``tol_m`` of it and
 overlaps its extent; otherwise it is a false positive. For true positives with at least 20
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -86,6 +90,15 @@ class MethodStats:
             self.r_err.append(dr)
             self.alpha_var.append(float(line.cov[0, 0]))
 
+    def merge(self, other: MethodStats) -> None:
+        """Add ``other``'s lines to these (the statistics of several routes pooled)."""
+        self.lines += other.lines
+        self.false_positives += other.false_positives
+        self.alpha_err += other.alpha_err
+        self.r_err += other.r_err
+        self.alpha_var += other.alpha_var
+        self.causes += other.causes
+
     def row(self, name: str) -> dict:
         a, r = np.degrees(np.array(self.alpha_err)), np.array(self.r_err)
         var = np.array(self.alpha_var)
@@ -116,6 +129,16 @@ class Tables(NamedTuple):
     every: dict[str, MethodStats]
     taken: dict[str, MethodStats]
     in_view: dict[str, MethodStats]
+
+
+def pooled(tables: list[Tables]) -> Tables:
+    """The statistics of several ``evaluate`` calls (routes) as one."""
+    out = Tables(*({m: MethodStats() for m in METHODS} for _ in Tables._fields))
+    for t in tables:
+        for mine, theirs in zip(out, t, strict=True):
+            for m in METHODS:
+                mine[m].merge(theirs[m])
+    return out
 
 
 def _true_lines_base(
@@ -259,6 +282,61 @@ def evaluate(
     return Tables(stats, usable, in_view)
 
 
+def evaluate_routes(
+    n_routes: int,
+    n_runs: int,
+    every_steps: int = 40,
+    registration: str = "odometry",
+    cfg: RunConfig | None = None,
+    scan: ScanConfig | None = None,
+    workers: int = 1,
+) -> list[tuple[int, Tables]]:
+    """``evaluate`` on the routes of ``n_routes`` seeds of ``cfg``'s mission, its own seed
+    first and then the next ones: each route is that seed's run, replayed ``n_runs`` times.
+    Returns (seed, statistics) per route; ``workers`` processes share the routes."""
+    cfg = cfg or RunConfig()
+    seeds = [cfg.seed + i for i in range(n_routes)]
+    kw = dict(every_steps=every_steps, registration=registration, scan=scan)
+    runs = [(n_runs, cfg.model_copy(update={"seed": s})) for s in seeds]
+    if workers <= 1 or n_routes == 1:
+        return [(s, evaluate(n, cfg=c, **kw)) for s, (n, c) in zip(seeds, runs, strict=True)]
+    with ProcessPoolExecutor(max_workers=min(workers, n_routes)) as pool:
+        futures = [pool.submit(evaluate, n, cfg=c, **kw) for n, c in runs]
+        return [(s, f.result()) for s, f in zip(seeds, futures, strict=True)]
+
+
+def route_interval(
+    routes: list[tuple[int, Tables]], n_boot: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """The 95 % interval of the pooled Hough walls' sigma_alpha [deg] (all lines, >= 20
+    points) when the routes are resampled with replacement: how much the figure owes to the
+    routes drawn."""
+    errs = [np.degrees(np.asarray(t.every["hough"].alpha_err)) for _, t in routes]
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(errs), size=(n_boot, len(errs)))
+    sigma = [np.std(np.concatenate([errs[i] for i in d])) for d in draws]
+    lo, hi = np.percentile(sigma, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def routes_markdown(routes: list[tuple[int, Tables]]) -> str:
+    """One row per route: its Hough walls' sigma_alpha over all lines, the lines of walls in
+    view and the lines the EKF would take, and sigma_r over all lines."""
+    header = ["route seed", "walls with >= 20 points", "sigma_alpha: all", "in view"]
+    header += ["the EKF's", "sigma_r: all"]
+    rows = []
+    for seed, t in routes:
+        every, view, taken = (
+            table["hough"].row("hough") for table in (t.every, t.in_view, t.taken)
+        )
+        rows.append(
+            [seed, every["n_walls_20pts"]]
+            + [f"{r['sigma_alpha_deg']:.2f} deg" for r in (every, view, taken)]
+            + [f"{100 * every['sigma_r_m']:.2f} cm"]
+        )
+    return markdown_table(header, rows)
+
+
 def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
     """Three tables: every line and the lines of walls in view (errors over true positives
     with >= 20 points), and the lines the EKF would take (errors over all their true
@@ -304,7 +382,18 @@ def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
 def main(argv: list[str] | None = None) -> int:
 
     p = OneLineParser(prog="python -m slam.linetrials", description=__doc__.split("\n")[0])
-    p.add_argument("--runs", type=int, default=5, help="replays of the mission")
+    p.add_argument("--runs", type=int, default=5, help="replays of the mission (of each route)")
+    p.add_argument(
+        "--routes",
+        type=int,
+        default=1,
+        metavar="K",
+        help="pool the routes of K seeds: the configuration's seed and the next K - 1, each "
+        "that seed's run of the mission, replayed --runs times (default 1)",
+    )
+    p.add_argument(
+        "--workers", type=int, default=2, help="local processes sharing the routes (default 2)"
+    )
     p.add_argument("--every", type=int, default=40, help="segment the buffer every N steps")
     p.add_argument(
         "--registration",
@@ -333,8 +422,8 @@ def main(argv: list[str] | None = None) -> int:
         help="... and of this much turning",
     )
     args = p.parse_args(argv)
-    if args.runs <= 0 or args.every <= 0:
-        p.error("--runs and --every must be positive")
+    if args.runs <= 0 or args.every <= 0 or args.routes <= 0 or args.workers <= 0:
+        p.error("--runs, --routes, --workers and --every must be positive")
     try:
         cfg = load_config(args.config)
     except (SceneError, ConfigError) as e:
@@ -346,8 +435,17 @@ def main(argv: list[str] | None = None) -> int:
             if not (math.isfinite(value) and value > 0):
                 p.error(f"--{flag.replace('_', '-')} must be a positive number, not {value}")
             scan = scan.model_copy(update={key: value, f"track_{key}": value})
-    stats = evaluate(args.runs, args.every, registration=args.registration, cfg=cfg, scan=scan)
-    print(markdown(stats, cfg))
+    kw = dict(registration=args.registration, cfg=cfg, scan=scan)
+    if args.routes == 1:
+        print(markdown(evaluate(args.runs, args.every, **kw), cfg))
+        return 0
+    routes = evaluate_routes(args.routes, args.runs, args.every, **kw, workers=args.workers)
+    first, last = routes[0][0], routes[-1][0]
+    print(f"the routes of seeds {first}-{last}, {args.runs} replays each, pooled:\n")
+    print(markdown(pooled([t for _, t in routes]), cfg))
+    lo, hi = route_interval(routes)
+    print(f"\nper route (Hough):\n\n{routes_markdown(routes)}\n")
+    print(f"Hough sigma_alpha over all lines, the routes resampled: 95 % in {lo:.2f}-{hi:.2f} deg")
     return 0
 
 

@@ -5,7 +5,15 @@ from __future__ import annotations
 import pytest
 
 from slam.config import RunConfig
-from slam.linetrials import evaluate, main, markdown
+from slam.linetrials import (
+    evaluate,
+    evaluate_routes,
+    main,
+    markdown,
+    pooled,
+    route_interval,
+    routes_markdown,
+)
 
 KW = dict(n_runs=1, every_steps=40, max_steps=1200)
 
@@ -111,6 +119,11 @@ def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--buffer-turn-rad must be a positive number" in err[0]
+    with pytest.raises(SystemExit) as stop:
+        main(["--routes", "0"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--routes" in err[0] and "must be positive" in err[0]
 
 
 def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_registered, plain_fit):
@@ -124,3 +137,26 @@ def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_regis
     assert fit["alpha_nees"] > 20
     assert 0.3 < walk["alpha_nees"] < 2.0
     assert walk["sigma_alpha_deg"] < fit["sigma_alpha_deg"]
+
+
+def test_routes_of_several_seeds_pool_into_one_table(tmp_path, capsys):
+    """``--routes``: each seed's own run is replayed; the routes differ, their pooled table is
+    the sum of theirs, and processes do not change a figure."""
+    cfg = RunConfig(duration_s=30.0, seed=3)
+    routes = evaluate_routes(2, 1, cfg=cfg, workers=2)
+    assert [s for s, _ in routes] == [3, 4]
+    assert routes == evaluate_routes(2, 1, cfg=cfg, workers=1)
+    (_, a), (_, b) = routes
+    assert a.every["hough"].alpha_err != b.every["hough"].alpha_err  # two paths
+    both = pooled([a, b])
+    for name in ("hough", "ransac", "split_merge"):
+        for mine, x, y in zip(both, a, b, strict=True):
+            assert mine[name].lines == x[name].lines + y[name].lines
+            assert mine[name].alpha_err == x[name].alpha_err + y[name].alpha_err
+            assert mine[name].causes == x[name].causes + y[name].causes
+    # Resampled, the interval runs from the lower route's (drawn twice: a pooled variance is
+    # never below both routes') to at least the upper one's.
+    lo, hi = route_interval(routes)
+    per = [t.every["hough"].row("hough")["sigma_alpha_deg"] for t in (a, b)]
+    assert lo == pytest.approx(min(per)) and hi >= max(per) - 1e-9
+    assert "| route seed |" in routes_markdown(routes)
