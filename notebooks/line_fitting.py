@@ -187,6 +187,9 @@ assert abs(mc[0] / prop[0] - 1) < 0.15 and abs(mc[1] / prop[1] - 1) < 0.15
 # surfaces in the true base frame (`python -m slam.linetrials` does the same with more
 # replays). The second table keeps the walls in view, the third the lines the EKF takes: a
 # wall whose returns are all old is the buffer's memory of it, bent by the odometry since.
+# The fourth splits the Hough walls by length and by view: over the default mission's 20
+# routes (`--routes 20`) the walls left and the walls shorter than 0.5 m hold most of the
+# angle error, the first because of that drift, the second by an error of their own.
 # Sonar returns are sparse and each one is only "somewhere on a 30° arc", so split-and-merge,
 # made for dense ordered scans, finds many false lines; the Hough vote over wall normals (each
 # return votes for the tangents of its arc) finds the walls.

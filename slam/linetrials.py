@@ -68,18 +68,24 @@ FP_CAUSES = ("angle", "distance", "no surface")
 @dataclass
 class MethodStats:
     """One segmenter's lines: how many, the false positives and their causes (``FP_CAUSES``),
-    and the true positives' angle [rad] and distance [m] errors and the angle variance each
-    line claimed [rad^2]."""
+    and the true positives' angle [rad] and distance [m] errors, the angle variance each line
+    claimed [rad^2], its length [m] and whether it was in view (a return among the newest
+    readings)."""
 
     lines: int = 0
     false_positives: int = 0
     alpha_err: list[float] = field(default_factory=list)
     r_err: list[float] = field(default_factory=list)
     alpha_var: list[float] = field(default_factory=list)
+    length: list[float] = field(default_factory=list)
+    seen: list[bool] = field(default_factory=list)
     causes: Counter = field(default_factory=Counter)
 
-    def add(self, truth: tuple[str, float, float], min_points: int, line: Line) -> None:
-        """Count one line judged by ``_judge``; its errors are kept with ``min_points``."""
+    def add(
+        self, truth: tuple[str, float, float], min_points: int, line: Line, seen: bool = True
+    ) -> None:
+        """Count one line judged by ``_judge``; its errors are kept with ``min_points``;
+        ``seen``: whether it was in view."""
         kind, da, dr = truth
         self.lines += 1
         if kind != "true":
@@ -89,6 +95,8 @@ class MethodStats:
             self.alpha_err.append(da)
             self.r_err.append(dr)
             self.alpha_var.append(float(line.cov[0, 0]))
+            self.length.append(line.length)
+            self.seen.append(seen)
 
     def merge(self, other: MethodStats) -> None:
         """Add ``other``'s lines to these (the statistics of several routes pooled)."""
@@ -97,6 +105,8 @@ class MethodStats:
         self.alpha_err += other.alpha_err
         self.r_err += other.r_err
         self.alpha_var += other.alpha_var
+        self.length += other.length
+        self.seen += other.seen
         self.causes += other.causes
 
     def row(self, name: str) -> dict:
@@ -273,8 +283,8 @@ def evaluate(
             for name, lines in found.items():
                 for ln, idx in lines:
                     truth = _judge(ln, truths, math.radians(tol_deg), tol_m)
-                    stats[name].add(truth, 20, ln)
                     newest = _newest(bp, idx, loc.extract_every_steps)
+                    stats[name].add(truth, 20, ln, seen=newest > 0)
                     if newest:
                         in_view[name].add(truth, 20, ln)
                     if loc.takes(ln, newest, cfg.sim.sonar.range_max_m):
@@ -337,6 +347,37 @@ def routes_markdown(routes: list[tuple[int, Tables]]) -> str:
     return markdown_table(header, rows)
 
 
+SHORT_M = 0.5  # the breakdown's short walls: under this long
+
+
+def breakdown(st: MethodStats) -> list[dict]:
+    """The walls with >= 20 points split by length (``SHORT_M``) and by whether they were in
+    view: for each part its share of the walls, its RMS angle error [deg], its share of the
+    squared angle error and its mean (error / claimed sigma)^2."""
+    a, var = np.degrees(np.asarray(st.alpha_err)), np.degrees(np.sqrt(st.alpha_var)) ** 2
+    long, seen = np.asarray(st.length) >= SHORT_M, np.asarray(st.seen, dtype=bool)
+    total = max(float(np.sum(a**2)), 1e-300)
+    rows = []
+    for name, part in (
+        (f"{SHORT_M:g} m and longer, in view", long & seen),
+        (f"{SHORT_M:g} m and longer, left", long & ~seen),
+        (f"shorter than {SHORT_M:g} m, in view", ~long & seen),
+        (f"shorter than {SHORT_M:g} m, left", ~long & ~seen),
+    ):
+        e = a[part]
+        rows.append(
+            {
+                "walls": name,
+                "n": int(part.sum()),
+                "share": float(part.mean()) if len(a) else math.nan,
+                "rms_deg": float(np.sqrt(np.mean(e**2))) if len(e) else math.nan,
+                "error_share": float(np.sum(e**2)) / total,
+                "alpha_nees": float(np.mean(e**2 / var[part])) if len(e) else math.nan,
+            }
+        )
+    return rows
+
+
 def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
     """Three tables: every line and the lines of walls in view (errors over true positives
     with >= 20 points), and the lines the EKF would take (errors over all their true
@@ -376,6 +417,21 @@ def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
                 ]
             )
         out.append(f"{title}:\n\n" + markdown_table(header, rows))
+    parts = [
+        [
+            b["walls"],
+            b["n"],
+            f"{100 * b['share']:.0f} %",
+            f"{b['rms_deg']:.2f} deg",
+            f"{100 * b['error_share']:.0f} %",
+            f"{b['alpha_nees']:.2f}",
+        ]
+        for b in breakdown(stats.every["hough"])
+    ]
+    header = ["walls", "n", "share", "RMS alpha error", "of the squared error"]
+    header += ["(alpha error / claimed sigma)^2"]
+    title = "hough, all lines' walls with >= 20 points, by length and view (in view: as above)"
+    out.append(f"{title}:\n\n" + markdown_table(header, parts))
     return "\n\n".join(out)
 
 

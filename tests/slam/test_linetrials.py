@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from slam.config import RunConfig
 from slam.linetrials import (
+    breakdown,
     evaluate,
     evaluate_routes,
     main,
@@ -160,3 +163,24 @@ def test_routes_of_several_seeds_pool_into_one_table(tmp_path, capsys):
     per = [t.every["hough"].row("hough")["sigma_alpha_deg"] for t in (a, b)]
     assert lo == pytest.approx(min(per)) and hi >= max(per) - 1e-9
     assert "| route seed |" in routes_markdown(routes)
+
+
+def test_the_walls_split_by_length_and_view_account_for_all_of_them(odometry_registered):
+    """The breakdown's four parts are the walls with >= 20 points, their squared angle error
+    all of it; the walls in view agree with the in-view table, and those left are the less
+    accurate (the odometry's drift since)."""
+    every, in_view = odometry_registered.every["hough"], odometry_registered.in_view["hough"]
+    parts = breakdown(every)
+    assert sum(p["n"] for p in parts) == len(every.alpha_err) >= 20
+    assert sum(p["share"] for p in parts) == pytest.approx(1.0)
+    assert sum(p["error_share"] for p in parts) == pytest.approx(1.0)
+    long_seen, long_left, short_seen, short_left = parts
+    assert long_seen["n"] + short_seen["n"] == len(in_view.alpha_err)
+    seen = [p for p in (long_seen, short_seen) if p["n"]]
+    left = [p for p in (long_left, short_left) if p["n"]]
+
+    def rms(ps):
+        return math.sqrt(sum(p["n"] * p["rms_deg"] ** 2 for p in ps) / sum(p["n"] for p in ps))
+
+    assert rms(left) > rms(seen)
+    assert "by length and view" in markdown(odometry_registered)
