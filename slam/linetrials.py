@@ -379,9 +379,10 @@ def breakdown(st: MethodStats) -> list[dict]:
 
 
 def markdown(stats: Tables, cfg: RunConfig | None = None) -> str:
-    """Three tables: every line and the lines of walls in view (errors over true positives
+    """Four tables: every line and the lines of walls in view (errors over true positives
     with >= 20 points), and the lines the EKF would take (errors over all their true
-    positives); the false positives' causes. ``cfg``: the configuration ``evaluate`` took
+    positives), with the false positives' causes; then the Hough walls of the first split by
+    length and view (``breakdown``). ``cfg``: the configuration ``evaluate`` took
     them with (default: the defaults)."""
     loc = (cfg or RunConfig()).localisation
     taken = f">= {loc.update_min_points} points, >= {loc.update_min_length_m:g} m, in reach"

@@ -142,7 +142,7 @@ def test_the_walk_refit_claims_the_angle_error_the_fit_leaves_out(odometry_regis
     assert walk["sigma_alpha_deg"] < fit["sigma_alpha_deg"]
 
 
-def test_routes_of_several_seeds_pool_into_one_table(tmp_path, capsys):
+def test_routes_of_several_seeds_pool_into_one_table():
     """``--routes``: each seed's own run is replayed; the routes differ, their pooled table is
     the sum of theirs, and processes do not change a figure."""
     cfg = RunConfig(duration_s=30.0, seed=3)
