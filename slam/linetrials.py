@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -99,15 +99,10 @@ class MethodStats:
             self.seen.append(seen)
 
     def merge(self, other: MethodStats) -> None:
-        """Add ``other``'s lines to these (the statistics of several routes pooled)."""
-        self.lines += other.lines
-        self.false_positives += other.false_positives
-        self.alpha_err += other.alpha_err
-        self.r_err += other.r_err
-        self.alpha_var += other.alpha_var
-        self.length += other.length
-        self.seen += other.seen
-        self.causes += other.causes
+        """Add ``other``'s lines to these (the statistics of several routes pooled): every
+        field is a count, a list or a Counter, so each adds."""
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
 
     def row(self, name: str) -> dict:
         a, r = np.degrees(np.array(self.alpha_err)), np.array(self.r_err)
